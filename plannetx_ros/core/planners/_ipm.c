@@ -1,0 +1,484 @@
+/* Primal-dual interior-point solver for one convex longitudinal OCP (fixed speed-limit pattern).
+ *
+ * Structure exploited (HPIPM-like): the KKT system of every Newton step is solved by a Riccati
+ * recursion over the N stages (cost O(N) with 4x4 blocks); slack variables of the soft
+ * constraints are eliminated per stage in closed form. Mehrotra predictor-corrector, one
+ * factorisation per iteration. Dynamics are kept exactly satisfied (states are rolled out from
+ * the controls), so only inequality residuals are driven to zero.
+ *
+ * Problem (stages k = 1..N; x = [s, v, a, j], u = snap):
+ *   min  sum_{k<N} wa_k a_k^2 + wj_k j_k^2 + wu_k u_k^2 - ws_k s_k + wa_N a_N^2 + wj_N j_N^2 - ws_N s_N
+ *        + sum_k wd zeta_k^2 + waN zetaA^2 + rho sum sigma
+ *   s.t. x_{k+1} = A x_k + B u_k, x_0 given
+ *        sg_m (x_k[comp_m] - b_km) <= sigma_km, sigma_km >= 0      (8 exact-penalty box rows)
+ *        (v^2 - vl^2)/(2 ab) + v tb + s - sl <= zeta_k,  dmin + s - sl <= zeta_k,  zeta_k >= 0
+ *        |a_N| <= zetaA
+ * Rows with |b| >= 1e19 (or no lead) are absent.
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define NR 21      /* rows per stage */
+#define NB 8       /* exact-penalty box rows per stage */
+#define NE 10      /* extra variables per stage: sigma[8], zeta, zetaA (last stage only) */
+#define BIG 1e19
+
+static const int COMP[NB] = {1, 1, 2, 2, 3, 3, 0, 0};
+static const double SG[NB] = {1, -1, 1, -1, 1, -1, 1, -1};
+
+typedef struct {
+    int N;
+    const double *A, *B, *x0, *wa, *wj, *wu, *ws;
+    double wd, waN, rho, dmin, tb, ab;
+    const double *bnd;   /* N*8 */
+    int has_lead;
+    const double *lead;  /* N*2: sl, vl of stages 1..N */
+    unsigned char *act;  /* N*NR active flags */
+} prob_t;
+
+static void rollout(const prob_t *p, const double *U, double *X) {
+    const double *A = p->A, *B = p->B;
+    memcpy(X, p->x0, 4 * sizeof(double));
+    for (int k = 0; k < p->N; ++k) {
+        const double *x = X + 4 * k;
+        double *y = X + 4 * (k + 1);
+        for (int i = 0; i < 4; ++i)
+            y[i] = A[4 * i] * x[0] + A[4 * i + 1] * x[1] + A[4 * i + 2] * x[2] + A[4 * i + 3] * x[3] + B[i] * U[k];
+    }
+}
+
+/* Row values c (<= 0 is feasible) at stage k (1-based) for state x and extras e. */
+static void rows(const prob_t *p, int k, const double *x, const double *e, double *c) {
+    const double *b = p->bnd + NB * (k - 1);
+    const unsigned char *act = p->act + NR * (k - 1);
+    for (int m = 0; m < NB; ++m) {
+        if (!act[m]) continue;
+        c[m] = SG[m] * (x[COMP[m]] - b[m]) - e[m];
+        c[NB + m] = -e[m];
+    }
+    if (act[16]) {
+        double sl = p->lead[2 * (k - 1)], vl = p->lead[2 * (k - 1) + 1];
+        c[16] = (x[1] * x[1] - vl * vl) / (2.0 * p->ab) + x[1] * p->tb + x[0] - sl - e[8];
+        c[17] = p->dmin + x[0] - sl - e[8];
+        c[18] = -e[8];
+    }
+    if (act[19]) {
+        c[19] = x[2] - e[9];
+        c[20] = -x[2] - e[9];
+    }
+}
+
+/* Gradient of row i w.r.t. x (4) and its extra-variable index (or -1) with coefficient -1. */
+static int row_grad(const prob_t *p, int i, const double *x, double *g) {
+    g[0] = g[1] = g[2] = g[3] = 0.0;
+    if (i < NB) { g[COMP[i]] = SG[i]; return i; }
+    if (i < 2 * NB) return i - NB;
+    if (i == 16) { g[0] = 1.0; g[1] = x[1] / p->ab + p->tb; return 8; }
+    if (i == 17) { g[0] = 1.0; return 8; }
+    if (i == 18) return 8;
+    if (i == 19) { g[2] = 1.0; return 9; }
+    g[2] = -1.0; return 9; /* i == 20 */
+}
+
+static double objective(const prob_t *p, const double *U, const double *X, const double *E) {
+    double f = 0.0;
+    int N = p->N;
+    for (int k = 0; k <= N; ++k) {
+        const double *x = X + 4 * k;
+        f += p->wa[k] * x[2] * x[2] + p->wj[k] * x[3] * x[3] - p->ws[k] * x[0];
+        if (k < N) f += p->wu[k] * U[k] * U[k];
+    }
+    for (int k = 1; k <= N; ++k) {
+        const double *e = E + NE * (k - 1);
+        const unsigned char *act = p->act + NR * (k - 1);
+        for (int m = 0; m < NB; ++m) if (act[m]) f += p->rho * e[m];
+        if (act[16]) f += p->wd * e[8] * e[8];
+        if (act[19]) f += p->waN * e[9] * e[9];
+    }
+    return f;
+}
+
+/* Cost gradient w.r.t. extra variable q at stage k. */
+static inline double egrad(const prob_t *p, int q, double ev) {
+    if (q < NB) return p->rho;
+    if (q == 8) return 2.0 * p->wd * ev;
+    return 2.0 * p->waN * ev;
+}
+static inline double ehess(const prob_t *p, int q) {
+    if (q < NB) return 0.0;
+    if (q == 8) return 2.0 * p->wd;
+    return 2.0 * p->waN;
+}
+
+/*
+ * Returns 0 converged, 1 iteration limit, 2 numerical failure.
+ * scal = [wd, waN, rho, dmin, tb, ab, tol]; info out = [obj, iters, stat, prim, mu, max_zeta, max_sigma].
+ */
+int plx_solve(int N, const double *A, const double *B, const double *x0,
+              const double *wa, const double *wj, const double *wu, const double *ws,
+              const double *scal, int max_iter, const double *bnd, int has_lead, const double *lead,
+              int warm, double *U, double *E, double *T, double *L, double *X, double *info) {
+    prob_t p = {N, A, B, x0, wa, wj, wu, ws, scal[0], scal[1], scal[2], scal[3], scal[4], scal[5],
+                bnd, has_lead, lead, NULL};
+    const double tol = scal[6];
+    int status = 1, it = 0;
+    const int nrow = N * NR;
+    /* workspace */
+    size_t nd = (size_t)nrow * 6 + (size_t)N * (16 + 4 + 4 + 3) + (size_t)(N + 1) * (16 + 4 + 8) + (size_t)N * NE * 3 + 64;
+    double *ws_mem = (double *)calloc(nd, sizeof(double));
+    unsigned char *act = (unsigned char *)calloc((size_t)nrow, 1);
+    if (!ws_mem || !act) { free(ws_mem); free(act); return 2; }
+    p.act = act;
+    double *C = ws_mem;            /* row values */
+    double *W = C + nrow;          /* lam / t */
+    double *NU = W + nrow;         /* rhs multipliers */
+    double *DT = NU + nrow;        /* delta t */
+    double *DL = DT + nrow;        /* delta lam */
+    double *DTA = DL + nrow;       /* (unused slot kept for alignment) */
+    double *Pm = DTA + nrow;       /* (N+1)*16 value Hessians */
+    double *pv = Pm + 16 * (N + 1);/* (N+1)*4 */
+    double *Qd = pv + 4 * (N + 1); /* (N+1)*8: Q stored as diag(4) + sv offdiag, ss, vv extra */
+    double *Mk = Qd + 8 * (N + 1); /* N*4 */
+    double *Gk = Mk + 4 * N;       /* N */
+    double *gk = Gk + N;           /* N */
+    double *dU = gk + N;           /* N */
+    double *Qf = dU + N;           /* N*16 full stage Hessians (stages 1..N) */
+    double *dX = Qf + 16 * N;      /* (N+1)*4 ... uses the 4 slots */
+    double *dE = dX + 4 * (N + 1); /* N*NE */
+    double *He = dE + NE * N;      /* N*NE: eliminated extra Hessians */
+    double *ge = He + NE * N;      /* N*NE: eliminated extra gradients */
+    (void)Qd; (void)DTA;
+
+    /* active rows */
+    int m_act = 0;
+    for (int k = 1; k <= N; ++k) {
+        unsigned char *a = act + NR * (k - 1);
+        const double *b = bnd + NB * (k - 1);
+        for (int m = 0; m < NB; ++m) if (fabs(b[m]) < BIG) { a[m] = 1; a[NB + m] = 1; m_act += 2; }
+        if (has_lead) { a[16] = a[17] = a[18] = 1; m_act += 3; }
+        if (k == N) { a[19] = a[20] = 1; m_act += 2; }
+    }
+
+    if (!warm) {
+        /* Initial controls: jerk-limited return of a and j to zero (a mild, bounded trajectory). */
+        double x[4]; memcpy(x, x0, sizeof x);
+        double h = A[1]; /* A[0][1] = t_d */
+        for (int k = 0; k < N; ++k) {
+            double jt = -x[2] / (2.0 * h);
+            const double *b = bnd + NB * k;
+            if (fabs(b[4]) < BIG && jt > b[4]) jt = b[4];
+            if (fabs(b[5]) < BIG && jt < b[5]) jt = b[5];
+            U[k] = (jt - x[3]) / h;
+            double y[4];
+            for (int i = 0; i < 4; ++i)
+                y[i] = A[4 * i] * x[0] + A[4 * i + 1] * x[1] + A[4 * i + 2] * x[2] + A[4 * i + 3] * x[3] + B[i] * U[k];
+            memcpy(x, y, sizeof x);
+        }
+    }
+    rollout(&p, U, X);
+    /* Starting point. Cold: well-centred slacks (t * lam = mu0 on every row, sigma-rows at their
+     * exact-penalty multiplier rho - lam). Warm: the given iterate, pushed off the boundary. */
+    const double mu0 = 1.0;
+    for (int k = 1; k <= N; ++k) {
+        double *e = E + NE * (k - 1);
+        const double *x = X + 4 * k;
+        const unsigned char *a = act + NR * (k - 1);
+        const double *b = bnd + NB * (k - 1);
+        double *t = T + NR * (k - 1), *l = L + NR * (k - 1), *c = C + NR * (k - 1);
+        if (!warm) {
+            for (int q = 0; q < NE; ++q) e[q] = 0.0;
+            for (int m = 0; m < NB; ++m) if (a[m]) {
+                double g = SG[m] * (x[COMP[m]] - b[m]);
+                e[m] = (g > 0 ? g : 0) + mu0 / p.rho;
+            }
+            if (a[16]) {
+                double sl = lead[2 * (k - 1)], vl = lead[2 * (k - 1) + 1];
+                double c1 = (x[1] * x[1] - vl * vl) / (2.0 * p.ab) + x[1] * p.tb + x[0] - sl;
+                double c2 = p.dmin + x[0] - sl;
+                double cm = c1 > c2 ? c1 : c2;
+                e[8] = (cm > 0 ? cm : 0) + 1.0;
+            }
+            if (a[19]) e[9] = fabs(x[2]) + 1.0;
+        }
+        rows(&p, k, x, e, c);
+        for (int i = 0; i < NR; ++i) {
+            if (!a[i]) { t[i] = 1.0; l[i] = 0.0; continue; }
+            if (!warm) {
+                t[i] = -c[i] > 1e-8 ? -c[i] : 1e-8;
+                l[i] = mu0 / t[i];
+            } else {
+                if (t[i] < 1e-12) t[i] = 1e-12;
+                if (l[i] < 1e-12) l[i] = 1e-12;
+                double prod = t[i] * l[i], muw = 1e-4;
+                if (prod < muw) { if (l[i] > t[i]) t[i] = muw / l[i]; else l[i] = muw / t[i]; }
+            }
+        }
+        if (!warm) {
+            for (int m = 0; m < NB; ++m) if (a[m]) {
+                if (l[m] > 0.5 * p.rho) l[m] = 0.5 * p.rho;
+                l[NB + m] = p.rho - l[m];
+                t[NB + m] = e[m];
+            }
+        }
+    }
+
+    double stat = 0, prim = 0, mu = 0;
+    const double tau_min = 0.99;
+    for (it = 0; it <= max_iter; ++it) {
+        /* residuals */
+        prim = 0; mu = 0;
+        for (int k = 1; k <= N; ++k) {
+            double *c = C + NR * (k - 1);
+            rows(&p, k, X + 4 * k, E + NE * (k - 1), c);
+            const unsigned char *a = act + NR * (k - 1);
+            const double *t = T + NR * (k - 1), *l = L + NR * (k - 1);
+            for (int i = 0; i < NR; ++i) if (a[i]) {
+                double r = fabs(c[i] + t[i]);
+                if (r > prim) prim = r;
+                mu += t[i] * l[i];
+            }
+        }
+        mu = m_act ? mu / m_act : 0.0;
+        /* stationarity via adjoint: pi_N = dL/dx_N, pi_k = dL/dx_k + A^T pi_{k+1}, g_u = 2 wu u + B.pi_{k+1} */
+        stat = 0;
+        {
+            double pi[4] = {0, 0, 0, 0};
+            for (int k = N; k >= 1; --k) {
+                const double *x = X + 4 * k;
+                const unsigned char *a = act + NR * (k - 1);
+                const double *l = L + NR * (k - 1);
+                const double *e = E + NE * (k - 1);
+                double gx[4] = {-ws[k], 0.0, 2.0 * wa[k] * x[2], 2.0 * wj[k] * x[3]};
+                double gev[NE];
+                for (int q = 0; q < NE; ++q) gev[q] = egrad(&p, q, e[q]);
+                for (int i = 0; i < NR; ++i) if (a[i]) {
+                    double g[4]; int q = row_grad(&p, i, x, g);
+                    for (int r = 0; r < 4; ++r) gx[r] += l[i] * g[r];
+                    if (q >= 0) gev[q] -= l[i];
+                }
+                for (int q = 0; q < NE; ++q) {
+                    int used = (q < NB) ? a[q] : (q == 8 ? a[16] : a[19]);
+                    if (used && fabs(gev[q]) > stat) stat = fabs(gev[q]);
+                }
+                double npi[4];
+                for (int r = 0; r < 4; ++r)
+                    npi[r] = gx[r] + A[r] * pi[0] + A[4 + r] * pi[1] + A[8 + r] * pi[2] + A[12 + r] * pi[3];
+                /* g_u for stage k-1 uses pi_k */
+                double gu = 2.0 * wu[k - 1] * U[k - 1] + B[0] * npi[0] + B[1] * npi[1] + B[2] * npi[2] + B[3] * npi[3];
+                if (fabs(gu) > stat) stat = fabs(gu);
+                memcpy(pi, npi, sizeof pi);
+            }
+        }
+        if (stat <= tol && prim <= tol && mu <= 0.1 * tol) { status = 0; break; }
+        if (it == max_iter) { status = 1; break; }
+        if (!isfinite(stat) || !isfinite(prim) || !isfinite(mu)) { status = 2; break; }
+
+        /* ---- factorisation: stage Hessians with extras eliminated, Riccati backward ---- */
+        for (int k = 1; k <= N; ++k) {
+            const double *x = X + 4 * k;
+            const unsigned char *a = act + NR * (k - 1);
+            const double *t = T + NR * (k - 1), *l = L + NR * (k - 1);
+            double *w = W + NR * (k - 1);
+            double *Q = Qf + 16 * (k - 1);
+            double *h = He + NE * (k - 1);
+            for (int i = 0; i < 16; ++i) Q[i] = 0.0;
+            Q[10] = 2.0 * wa[k];
+            Q[15] = 2.0 * wj[k];
+            for (int q = 0; q < NE; ++q) h[q] = ehess(&p, q);
+            for (int i = 0; i < NR; ++i) w[i] = a[i] ? l[i] / t[i] : 0.0;
+            /* box rows: x-diag contribution after eliminating sigma: w1 w2 / (w1 + w2) */
+            for (int m = 0; m < NB; ++m) if (a[m]) {
+                h[m] = w[m] + w[NB + m];
+                int cc = COMP[m];
+                Q[5 * cc] += w[m] * w[NB + m] / h[m];
+            }
+            if (a[16]) {
+                double g16[4]; row_grad(&p, 16, x, g16);
+                /* Hessian of the quadratic row: lam / ab on (v, v) */
+                Q[5] += l[16] / p.ab;
+                h[8] += w[16] + w[17] + w[18];
+                double cs = w[16] * g16[0] + w[17], cv = w[16] * g16[1]; /* coupling (times -1) */
+                Q[0] += w[16] + w[17] - cs * cs / h[8];
+                Q[1] += w[16] * g16[1] - cs * cv / h[8];
+                Q[4] = Q[1];
+                Q[5] += w[16] * g16[1] * g16[1] - cv * cv / h[8];
+            }
+            if (a[19]) {
+                h[9] += w[19] + w[20];
+                double cpl = w[20] - w[19];
+                Q[10] += w[19] + w[20] - cpl * cpl / h[9];
+            }
+        }
+        int bad = 0;
+        {
+            /* P_N = Q_N */
+            double *P = Pm + 16 * N;
+            memcpy(P, Qf + 16 * (N - 1), 16 * sizeof(double));
+            for (int k = N - 1; k >= 0; --k) {
+                const double *Pn = Pm + 16 * (k + 1);
+                double PB[4], PA[16], M[4];
+                for (int i = 0; i < 4; ++i) PB[i] = Pn[4 * i] * B[0] + Pn[4 * i + 1] * B[1] + Pn[4 * i + 2] * B[2] + Pn[4 * i + 3] * B[3];
+                double G = 2.0 * wu[k] + B[0] * PB[0] + B[1] * PB[1] + B[2] * PB[2] + B[3] * PB[3];
+                if (!(G > 0.0) || !isfinite(G)) { bad = 1; break; }
+                for (int r = 0; r < 4; ++r) M[r] = A[r] * PB[0] + A[4 + r] * PB[1] + A[8 + r] * PB[2] + A[12 + r] * PB[3];
+                memcpy(Mk + 4 * k, M, sizeof M);
+                Gk[k] = G;
+                if (k == 0) break;
+                for (int i = 0; i < 4; ++i)
+                    for (int j = 0; j < 4; ++j)
+                        PA[4 * i + j] = Pn[4 * i] * A[j] + Pn[4 * i + 1] * A[4 + j] + Pn[4 * i + 2] * A[8 + j] + Pn[4 * i + 3] * A[12 + j];
+                double *Pk = Pm + 16 * k;
+                const double *Q = Qf + 16 * (k - 1);
+                for (int i = 0; i < 4; ++i)
+                    for (int j = 0; j < 4; ++j)
+                        Pk[4 * i + j] = Q[4 * i + j] + A[i] * PA[j] + A[4 + i] * PA[4 + j] + A[8 + i] * PA[8 + j] + A[12 + i] * PA[12 + j] - M[i] * M[j] / G;
+            }
+        }
+        if (bad) { status = 2; break; }
+
+        /* ---- two solves with the same factorisation: predictor (pass 0), corrector (pass 1) ---- */
+        double sigma_c = 0.0, alpha = 1.0;
+        for (int pass = 0; pass < 2; ++pass) {
+            /* rhs multipliers nu_i = lam + w r_p - r_c / t */
+            for (int k = 1; k <= N; ++k) {
+                const unsigned char *a = act + NR * (k - 1);
+                const double *t = T + NR * (k - 1), *l = L + NR * (k - 1), *c = C + NR * (k - 1), *w = W + NR * (k - 1);
+                double *nu = NU + NR * (k - 1);
+                const double *dta = DT + NR * (k - 1), *dla = DL + NR * (k - 1);
+                for (int i = 0; i < NR; ++i) {
+                    if (!a[i]) { nu[i] = 0; continue; }
+                    double rp = c[i] + t[i];
+                    double rc = l[i] * t[i];
+                    if (pass == 1) rc += dta[i] * dla[i] - sigma_c * mu;
+                    nu[i] = l[i] + w[i] * rp - rc / t[i];
+                }
+            }
+            /* gradient vectors per stage with extras eliminated; backward vector Riccati */
+            double pvec[4];
+            for (int k = N; k >= 0; --k) {
+                double q[4] = {0, 0, 0, 0};
+                if (k >= 1) {
+                    const double *x = X + 4 * k;
+                    const unsigned char *a = act + NR * (k - 1);
+                    const double *nu = NU + NR * (k - 1), *w = W + NR * (k - 1);
+                    const double *e = E + NE * (k - 1), *h = He + NE * (k - 1);
+                    double *g_e = ge + NE * (k - 1);
+                    q[0] = -ws[k]; q[2] = 2.0 * wa[k] * x[2]; q[3] = 2.0 * wj[k] * x[3];
+                    for (int m = 0; m < NB; ++m) if (a[m]) {
+                        double gq = egrad(&p, m, e[m]) - nu[m] - nu[NB + m];
+                        g_e[m] = gq;
+                        int cc = COMP[m];
+                        /* q_x += nu sg e_c; Schur: - cpl g / h with cpl = -w sg e_c */
+                        q[cc] += SG[m] * nu[m] + w[m] * SG[m] * gq / h[m];
+                    }
+                    if (a[16]) {
+                        double g16[4]; row_grad(&p, 16, x, g16);
+                        double gq = egrad(&p, 8, e[8]) - nu[16] - nu[17] - nu[18];
+                        g_e[8] = gq;
+                        q[0] += nu[16] + nu[17];
+                        q[1] += nu[16] * g16[1];
+                        double cs = w[16] + w[17], cv = w[16] * g16[1];
+                        q[0] += cs * gq / h[8];
+                        q[1] += cv * gq / h[8];
+                    }
+                    if (a[19]) {
+                        double gq = egrad(&p, 9, e[9]) - nu[19] - nu[20];
+                        g_e[9] = gq;
+                        q[2] += nu[19] - nu[20];
+                        double cpl = w[20] - w[19];
+                        q[2] -= cpl * gq / h[9];
+                    }
+                }
+                if (k == N) { memcpy(pvec, q, sizeof q); memcpy(pv + 4 * N, q, sizeof q); continue; }
+                /* stage k: g_k = r_k + B.p_{k+1}; p_k = q_k + A^T p_{k+1} - M g / G */
+                double g = 2.0 * wu[k] * U[k] + B[0] * pvec[0] + B[1] * pvec[1] + B[2] * pvec[2] + B[3] * pvec[3];
+                gk[k] = g;
+                if (k == 0) break;
+                const double *M = Mk + 4 * k;
+                double np[4];
+                for (int r = 0; r < 4; ++r)
+                    np[r] = q[r] + A[r] * pvec[0] + A[4 + r] * pvec[1] + A[8 + r] * pvec[2] + A[12 + r] * pvec[3] - M[r] * g / Gk[k];
+                memcpy(pvec, np, sizeof np);
+            }
+            /* forward pass */
+            dX[0] = dX[1] = dX[2] = dX[3] = 0.0;
+            for (int k = 0; k < N; ++k) {
+                const double *dx = dX + 4 * k, *M = Mk + 4 * k;
+                double du = -(gk[k] + M[0] * dx[0] + M[1] * dx[1] + M[2] * dx[2] + M[3] * dx[3]) / Gk[k];
+                dU[k] = du;
+                double *dy = dX + 4 * (k + 1);
+                for (int i = 0; i < 4; ++i)
+                    dy[i] = A[4 * i] * dx[0] + A[4 * i + 1] * dx[1] + A[4 * i + 2] * dx[2] + A[4 * i + 3] * dx[3] + B[i] * du;
+            }
+            /* extras and row steps */
+            double amax = 1.0;
+            for (int k = 1; k <= N; ++k) {
+                const double *x = X + 4 * k, *dx = dX + 4 * k;
+                const unsigned char *a = act + NR * (k - 1);
+                const double *w = W + NR * (k - 1), *h = He + NE * (k - 1), *g_e = ge + NE * (k - 1);
+                const double *t = T + NR * (k - 1), *l = L + NR * (k - 1), *c = C + NR * (k - 1);
+                double *de = dE + NE * (k - 1), *dt = DT + NR * (k - 1), *dl = DL + NR * (k - 1);
+                const double *nu = NU + NR * (k - 1);
+                for (int m = 0; m < NB; ++m) if (a[m]) {
+                    /* h de = -g - cpl.dx, cpl = -w sg e_c */
+                    de[m] = (-g_e[m] + w[m] * SG[m] * dx[COMP[m]]) / h[m];
+                }
+                if (a[16]) {
+                    double g16[4]; row_grad(&p, 16, x, g16);
+                    double cdx = (w[16] + w[17]) * dx[0] + w[16] * g16[1] * dx[1];
+                    de[8] = (-g_e[8] + cdx) / h[8];
+                }
+                if (a[19]) de[9] = (-g_e[9] - (w[20] - w[19]) * dx[2]) / h[9];
+                for (int i = 0; i < NR; ++i) {
+                    if (!a[i]) { dt[i] = dl[i] = 0; continue; }
+                    double g[4]; int qi = row_grad(&p, i, x, g);
+                    double jdz = g[0] * dx[0] + g[1] * dx[1] + g[2] * dx[2] + g[3] * dx[3];
+                    if (qi >= 0) jdz -= de[qi];
+                    double rp = c[i] + t[i];
+                    dt[i] = -rp - jdz;
+                    /* dl = w (J dz + rp) - rc / t = nu - lam + w J dz */
+                    dl[i] = nu[i] - l[i] + w[i] * jdz;
+                    if (dt[i] < 0 && -t[i] / dt[i] < amax) amax = -t[i] / dt[i];
+                    if (dl[i] < 0 && -l[i] / dl[i] < amax) amax = -l[i] / dl[i];
+                }
+            }
+            if (pass == 0) {
+                /* affine step: centering from the predicted complementarity */
+                double mua = 0;
+                for (int i = 0; i < nrow; ++i) if (act[i]) mua += (T[i] + amax * DT[i]) * (L[i] + amax * DL[i]);
+                mua = m_act ? mua / m_act : 0.0;
+                double ratio = mu > 0 ? mua / mu : 0.0;
+                sigma_c = ratio * ratio * ratio;
+                if (sigma_c > 1.0) sigma_c = 1.0;
+                /* keep DT, DL of the affine step for the corrector term */
+            } else {
+                alpha = amax * tau_min;
+                if (alpha > 1.0) alpha = 1.0;
+            }
+        }
+        /* update */
+        for (int k = 0; k < N; ++k) U[k] += alpha * dU[k];
+        for (int i = 0; i < N * NE; ++i) E[i] += alpha * dE[i];
+        for (int i = 0; i < nrow; ++i) if (act[i]) { T[i] += alpha * DT[i]; L[i] += alpha * DL[i]; }
+        rollout(&p, U, X);
+    }
+
+    double max_zeta = 0, max_sigma = 0;
+    for (int k = 1; k <= N; ++k) {
+        const unsigned char *a = act + NR * (k - 1);
+        const double *e = E + NE * (k - 1);
+        for (int m = 0; m < NB; ++m) if (a[m] && e[m] > max_sigma) max_sigma = e[m];
+        if (a[16] && e[8] > max_zeta) max_zeta = e[8];
+    }
+    info[0] = objective(&p, U, X, E);
+    info[1] = it;
+    info[2] = stat;
+    info[3] = prim;
+    info[4] = mu;
+    info[5] = max_zeta;
+    info[6] = max_sigma;
+    free(ws_mem);
+    free(act);
+    return status;
+}

@@ -1,0 +1,222 @@
+"""One convex longitudinal OCP with a fixed speed-limit pattern, and its two solver engines.
+
+The discontinuous speed limit is handled one level up (``mpc.py``, branch-and-bound over the
+crossing stage). Here every stage k = 1..N has plain bounds
+
+    bounds[k-1] = [v_hi, v_lo, a_hi, a_lo, j_hi, j_lo, s_hi, s_lo]     (|value| >= 1e19: absent)
+
+softened with an exact L1 penalty ``rho`` (zero whenever the hard rows are satisfiable and rho
+exceeds their multipliers), the paper's quadratic slack on the safety distance and on a_N = 0.
+
+Engines:
+- ``"ipm"`` (default): the C primal-dual interior-point method with a Riccati recursion
+  (``_ipm.c``), about 10-20 us per iteration here.
+- ``"casadi"``: the same problem in CasADi, solved by IPOPT (multiple shooting). Slow; used as a
+  cross-check and where no C compiler exists.
+"""
+from __future__ import annotations
+
+import ctypes
+import dataclasses
+import logging
+from typing import Optional
+
+import numpy as np
+
+from ..config import OcpConfig
+from ..dynamics import discrete_matrices
+
+log = logging.getLogger(__name__)
+
+ABSENT = 1e20          # marks a bound row as absent (anything >= 1e19)
+N_ROWS = 21            # rows per stage in the C layout
+N_EXTRA = 10           # extra variables per stage: 8 L1 slacks, zeta (distance), zetaA (terminal)
+STATUS_TEXT = {0: "converged", 1: "iteration limit", 2: "numerical failure"}
+
+
+@dataclasses.dataclass
+class ConvexResult:
+    """Solution of one convex OCP. ``X`` (N+1, 4), ``U`` (N,); ``objective`` includes penalties."""
+
+    status: int
+    X: np.ndarray
+    U: np.ndarray
+    objective: float
+    iterations: int
+    stationarity: float
+    primal_residual: float
+    max_zeta: float      # largest safety-distance slack [m]
+    max_sigma: float     # largest exact-penalty slack (hard-row violation)
+    warm: Optional[tuple] = None  # (U, E, T, L) for warm-starting a related solve
+
+    @property
+    def ok(self) -> bool:
+        return self.status == 0
+
+
+class ConvexOcp:
+    """Builds everything that does not change between solves once (matrices, weights, buffers)."""
+
+    def __init__(self, cfg: OcpConfig, engine: str = "ipm", exact_penalty: float = 1e5,
+                 tol: float = 1e-8, max_iter: int = 200) -> None:
+        if engine not in ("ipm", "casadi"):
+            raise ValueError(f"engine must be one of 'ipm', 'casadi', got {engine!r}")
+        if not exact_penalty > 0:
+            raise ValueError(f"exact_penalty must be > 0, got {exact_penalty}")
+        self.cfg = cfg
+        self.engine = engine
+        self.rho = float(exact_penalty)
+        self.tol = float(tol)
+        self.max_iter = int(max_iter)
+        n = cfg.horizon
+        self.n = n
+        self.A, self.B = discrete_matrices(cfg.t_d)
+        disc = cfg.gamma ** np.arange(n + 1)
+        self.wa = np.ascontiguousarray(cfg.w_a * disc)
+        self.wj = np.ascontiguousarray(cfg.w_j * disc)
+        self.ws = np.ascontiguousarray(cfg.w_s * disc)
+        self.wu = np.ascontiguousarray(cfg.w_u * disc[:n])
+        self.scal = np.array([cfg.w_slack_dist, cfg.w_slack_a_terminal, self.rho, cfg.d_min,
+                              cfg.t_brake, cfg.a_brake, self.tol])
+        if engine == "ipm":
+            self._init_ipm()
+        else:
+            self._init_casadi()
+
+    # ------------------------------------------------------------------ bounds helpers
+    def base_bounds(self) -> np.ndarray:
+        """(N, 8) bounds with the box constraints and no speed limit or position rows."""
+        c = self.cfg
+        b = np.empty((self.n, 8))
+        b[:] = [c.v_max, c.v_min, c.a_max, c.a_min, c.j_max, c.j_min, ABSENT, -ABSENT]
+        return b
+
+    # ------------------------------------------------------------------ ipm engine
+    def _init_ipm(self) -> None:
+        from . import _native
+
+        self._lib = _native.load()
+        n = self.n
+        self._Am = np.ascontiguousarray(self.A, dtype=np.float64).reshape(16).copy()
+        self._Bv = np.ascontiguousarray(self.B, dtype=np.float64).copy()
+        self._x0 = np.zeros(4)
+        self._bnd = np.zeros((n, 8))
+        self._lead = np.zeros((n, 2))
+        self._U = np.zeros(n)
+        self._E = np.zeros(n * N_EXTRA)
+        self._T = np.zeros(n * N_ROWS)
+        self._L = np.zeros(n * N_ROWS)
+        self._X = np.zeros((n + 1, 4))
+        self._info = np.zeros(8)
+        dp = ctypes.POINTER(ctypes.c_double)
+        ptr = lambda a: a.ctypes.data_as(dp)  # noqa: E731  (pointers cached: buffers live as long as self)
+        self._args_static = [ptr(self._Am), ptr(self._Bv), ptr(self._x0), ptr(self.wa), ptr(self.wj),
+                             ptr(self.wu), ptr(self.ws), ptr(self.scal)]
+        self._p_bnd, self._p_lead = ptr(self._bnd), ptr(self._lead)
+        self._p_out = [ptr(self._U), ptr(self._E), ptr(self._T), ptr(self._L), ptr(self._X), ptr(self._info)]
+
+    def solve(self, x0: np.ndarray, bounds: np.ndarray, lead: Optional[np.ndarray],
+              warm: Optional[tuple] = None) -> ConvexResult:
+        """Solve for x0 (4,), bounds (N, 8) and lead (N, 2) [s, v] of stages 1..N (or None)."""
+        if self.engine == "casadi":
+            return self._solve_casadi(x0, bounds, lead)
+        self._x0[:] = x0
+        self._bnd[:] = bounds
+        has_lead = lead is not None
+        if has_lead:
+            self._lead[:] = lead
+        if warm is not None:
+            self._U[:], self._E[:], self._T[:], self._L[:] = warm
+        st = self._lib.plx_solve(self.n, *self._args_static, self.max_iter, self._p_bnd, int(has_lead),
+                                 self._p_lead, int(warm is not None), *self._p_out)
+        info = self._info
+        return ConvexResult(status=int(st), X=self._X.copy(), U=self._U.copy(), objective=float(info[0]),
+                            iterations=int(info[1]), stationarity=float(info[2]),
+                            primal_residual=float(info[3]), max_zeta=float(info[5]),
+                            max_sigma=float(info[6]),
+                            warm=(self._U.copy(), self._E.copy(), self._T.copy(), self._L.copy()))
+
+    # ------------------------------------------------------------------ casadi engine
+    def _init_casadi(self) -> None:
+        import casadi as ca
+
+        from ..dynamics import casadi_step
+
+        c, n = self.cfg, self.n
+        f = casadi_step(c.t_d)
+        X = ca.SX.sym("X", 4, n + 1)
+        U = ca.SX.sym("U", n)
+        Z = ca.SX.sym("Z", n)            # distance slack
+        ZA = ca.SX.sym("ZA")             # terminal-acceleration slack
+        S = ca.SX.sym("S", 8, n)         # L1 slacks
+        x0 = ca.SX.sym("x0", 4)
+        Pb = ca.SX.sym("Pb", 8, n)       # bounds (absent rows get a huge value: harmless)
+        Pl = ca.SX.sym("Pl", 2, n)       # lead s, v
+        use_lead = ca.SX.sym("use_lead")
+        comp = [1, 1, 2, 2, 3, 3, 0, 0]
+        sg = [1, -1, 1, -1, 1, -1, 1, -1]
+        obj = 0
+        g = [X[:, 0] - x0]
+        lbg = [0.0] * 4
+        ubg = [0.0] * 4
+        for k in range(n):
+            obj += self.wa[k] * X[2, k] ** 2 + self.wj[k] * X[3, k] ** 2 + self.wu[k] * U[k] ** 2 - self.ws[k] * X[0, k]
+            g.append(X[:, k + 1] - f(X[:, k], U[k]))
+            lbg += [0.0] * 4
+            ubg += [0.0] * 4
+        obj += self.wa[n] * X[2, n] ** 2 + self.wj[n] * X[3, n] ** 2 - self.ws[n] * X[0, n]
+        for k in range(1, n + 1):
+            for m in range(8):
+                g.append(sg[m] * (X[comp[m], k] - Pb[m, k - 1]) - S[m, k - 1])
+                lbg.append(-ca.inf)
+                ubg.append(0.0)
+                obj += self.rho * S[m, k - 1]
+            s, v = X[0, k], X[1, k]
+            sl, vl = Pl[0, k - 1], Pl[1, k - 1]
+            q = (v ** 2 - vl ** 2) / (2 * c.a_brake) + v * c.t_brake
+            g.append(use_lead * (q + s - sl) - Z[k - 1])
+            g.append(use_lead * (c.d_min + s - sl) - Z[k - 1])
+            lbg += [-ca.inf, -ca.inf]
+            ubg += [0.0, 0.0]
+            obj += c.w_slack_dist * Z[k - 1] ** 2
+        g.append(X[2, n] - ZA)
+        g.append(-X[2, n] - ZA)
+        lbg += [-ca.inf, -ca.inf]
+        ubg += [0.0, 0.0]
+        obj += c.w_slack_a_terminal * ZA ** 2
+        w = ca.vertcat(ca.vec(X), U, Z, ZA, ca.vec(S))
+        p = ca.vertcat(x0, ca.vec(Pb), ca.vec(Pl), use_lead)
+        nlp = {"x": w, "f": obj, "g": ca.vertcat(*g), "p": p}
+        opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.tol": 1e-10,
+                "ipopt.constr_viol_tol": 1e-10, "ipopt.max_iter": 500, "ipopt.sb": "yes"}
+        self._solver = ca.nlpsol("ocp", "ipopt", nlp, opts)
+        nw = w.shape[0]
+        lbw = -np.inf * np.ones(nw)
+        lbw[4 * (n + 1) + n:4 * (n + 1) + n + n + 1] = 0.0          # Z, ZA >= 0
+        lbw[4 * (n + 1) + 2 * n + 1:] = 0.0                          # S >= 0
+        self._lbw, self._ubw = lbw, np.inf * np.ones(nw)
+        self._lbg, self._ubg = np.array(lbg, dtype=float), np.array(ubg, dtype=float)
+        self._nw = nw
+
+    def _solve_casadi(self, x0: np.ndarray, bounds: np.ndarray, lead: Optional[np.ndarray]) -> ConvexResult:
+        import time
+
+        n = self.n
+        b = np.where(np.abs(bounds) >= 1e19, np.sign(bounds) * 1e6, bounds)  # absent rows: never active
+        pl = np.zeros((2, n)) if lead is None else np.asarray(lead).T
+        p = np.concatenate([x0, b.T.reshape(-1, order="F"), pl.reshape(-1, order="F"),
+                            [0.0 if lead is None else 1.0]])
+        t0 = time.perf_counter()
+        sol = self._solver(x0=np.zeros(self._nw), p=p, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg, ubg=self._ubg)
+        del t0
+        stats = self._solver.stats()
+        w = np.array(sol["x"]).reshape(-1)
+        X = w[:4 * (n + 1)].reshape(n + 1, 4)
+        U = w[4 * (n + 1):4 * (n + 1) + n]
+        Z = w[4 * (n + 1) + n:4 * (n + 1) + 2 * n]
+        S = w[4 * (n + 1) + 2 * n + 1:]
+        ok = bool(stats.get("success", False))
+        return ConvexResult(status=0 if ok else 2, X=X, U=U, objective=float(sol["f"]),
+                            iterations=int(stats.get("iter_count", 0)), stationarity=float("nan"),
+                            primal_residual=float("nan"), max_zeta=float(Z.max(initial=0.0) if lead is not None else 0.0),
+                            max_sigma=float(S.max(initial=0.0)))

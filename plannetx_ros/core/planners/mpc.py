@@ -1,0 +1,326 @@
+"""The ``mpc`` backend: the global optimum of the longitudinal OCP with a discontinuous speed limit.
+
+Why not a direct port: ``v_k <= v_max(s_k)`` with a jump at ``s_change`` has no useful gradient,
+and local SQP converges to a wrong fixed point on ~15 % of the instances with a limit change.
+
+What we do instead. Speeds are >= 0, so s_k is non-decreasing and the stages before the change
+form a prefix: for a fixed crossing stage K (first stage at or beyond ``s_change``) the problem is
+convex. For a limit that *drops*, stages k < K get v <= v_max_1 and s_k <= s_change and stages
+k >= K get v <= v_max_2 (an s-row is not needed there: the lower limit is admissible anywhere).
+For a limit that *rises*, stages k < K get v <= v_max_1 (no s-row needed) and stages k >= K get
+v <= v_max_2 and s_k >= s_change. The union over K = 1..N+1 of these convex sets is exactly the
+feasible set, so the global optimum is the best K.
+
+Branch-and-bound over K: the relaxation R(lo, hi) keeps the rows of stages < lo and >= hi and
+relaxes the stages in between to v <= max(v_max_1, v_max_2) without s-rows; it contains every
+P(K) with lo <= K <= hi, so its optimum is a lower bound for the whole range. If the relaxed
+solution is itself feasible for some P(K) in the range, it is optimal for the range; otherwise
+the range is split at the relaxed solution's own crossing stage. Best-first with the incumbent
+seeded from the previous MPC step's K (shifted by one stage) or from the root relaxation's
+crossing. Every convex solve is a Riccati interior-point solve converged to 1e-8 (KKT).
+The result is the global optimum up to the pruning tolerance ``bnb_rel_tol`` (default 1e-9
+relative on the objective).
+
+Optional ``mode="local"`` (not globally optimal; its status says so): a single convex solve of
+P(K) for the seeded K, refined by at most ``local_steps`` neighbouring K.
+"""
+from __future__ import annotations
+
+import heapq
+import logging
+import math
+import time
+from typing import Optional
+
+import numpy as np
+
+from ..config import OcpConfig
+from ..types import Plan, PlanningProblem, PlanStatus
+from .convex import ABSENT, ConvexOcp, ConvexResult
+from .fallback import braking_plan
+
+log = logging.getLogger(__name__)
+
+_V_TOL = 1e-6   # m/s: speed-limit feasibility tolerance when checking a relaxed solution
+_S_TOL = 1e-7   # m: position tolerance at the change (the closure s <= s_change)
+
+
+class MpcPlanner:
+    """Globally optimal longitudinal MPC. Build once per ``OcpConfig``; ``plan`` is re-entrant per instance.
+
+    Options: ``engine`` 'ipm' (C Riccati interior point, default) or 'casadi' (IPOPT);
+    ``warm_start`` (default True): reuse the previous solution shifted by one stage and its
+    crossing stage; ``mode`` 'global' (default) or 'local'; ``exact_penalty`` the L1 weight that
+    softens hard rows (an input starting beyond a bound still gets the least-violating plan).
+    """
+
+    def __init__(self, cfg: OcpConfig, engine: str = "ipm", warm_start: bool = True, mode: str = "global",
+                 exact_penalty: float = 1e5, tol: float = 1e-8, max_iter: int = 200,
+                 bnb_rel_tol: float = 1e-9, local_steps: int = 2, name: str = "mpc") -> None:
+        if mode not in ("global", "local"):
+            raise ValueError(f"mode must be one of 'global', 'local', got {mode!r}")
+        if not 0 <= bnb_rel_tol < 1e-3:
+            raise ValueError(f"bnb_rel_tol must be in [0, 1e-3), got {bnb_rel_tol}")
+        self.name = name
+        self.config = cfg
+        self.mode = mode
+        self.warm_start = bool(warm_start)
+        self.bnb_rel_tol = float(bnb_rel_tol)
+        self.local_steps = int(local_steps)
+        self.ocp = ConvexOcp(cfg, engine=engine, exact_penalty=exact_penalty, tol=tol, max_iter=max_iter)
+        self._base = self.ocp.base_bounds()
+        self._stage = np.arange(1, cfg.horizon + 1)
+        self._prev: Optional[tuple[ConvexResult, int, np.ndarray]] = None  # (result, K, x1 planned)
+
+    # ------------------------------------------------------------------ public API
+    def reset(self) -> None:
+        """Forget the warm start (call when the scenario jumps)."""
+        self._prev = None
+
+    def plan(self, problem: PlanningProblem) -> Plan:
+        t0 = time.perf_counter()
+        cfg = self.config
+        problem.check_horizon(cfg.horizon)
+        lead = None if problem.lead is None else np.ascontiguousarray(problem.lead[1:, :2])
+        try:
+            best, k_best, n_solves, iters, exact = self._solve(problem, lead)
+        except Exception as exc:  # a bug or a native failure must never take the caller down
+            log.exception("mpc solve raised")
+            return self._fallback(problem, t0, f"solver raised {type(exc).__name__}: {exc}")
+        if best is None or not best.ok or not np.all(np.isfinite(best.X)) or not np.all(np.isfinite(best.U)):
+            status = "no solution" if best is None else f"convex solve: {_status_text(best)}"
+            self._prev = None
+            return self._fallback(problem, t0, status, iters, n_solves)
+        X = best.X.copy()
+        X[0] = problem.x0
+        viol = self._true_violation(problem, X)
+        msgs = []
+        success = True
+        if best.max_zeta > 1e-3:
+            msgs.append(f"safety distance violated by up to {best.max_zeta:.3f} m (unavoidable)")
+            success = False
+        if viol > 1e-4:
+            msgs.append(f"hard bounds violated by up to {viol:.4f} (least-violating plan; infeasible start)")
+            success = False
+        if not exact:
+            msgs.append("local mode: not proven globally optimal")
+        self._prev = (best, k_best, X[1].copy()) if self.warm_start else None
+        status = PlanStatus(planner=self.name, success=success, solver_status="optimal" if exact else "local",
+                            solve_time_s=time.perf_counter() - t0, iterations=iters, fallback_used=False,
+                            message="; ".join(msgs) or "ok", objective=best.objective,
+                            max_slack=max(best.max_zeta, viol), convex_solves=n_solves,
+                            crossing_stage=k_best, globally_optimal=exact)
+        return Plan(X, best.U, status)
+
+    # ------------------------------------------------------------------ internals
+    def _fallback(self, problem: PlanningProblem, t0: float, reason: str, iters: int = 0, n_solves: int = 0) -> Plan:
+        states, controls = braking_plan(self.config, problem.x0)
+        log.warning("mpc fallback: %s", reason)
+        status = PlanStatus(planner=self.name, success=False, solver_status="fallback",
+                            solve_time_s=time.perf_counter() - t0, iterations=iters, fallback_used=True,
+                            message=f"safe braking plan: {reason}", convex_solves=n_solves)
+        return Plan(states, controls, status)
+
+    def _limits(self, problem: PlanningProblem) -> tuple[float, float, float, str]:
+        """(v1, v2, s_change, kind) with kind 'none' | 'drop' | 'rise'."""
+        sl = problem.speed_limit
+        v1, v2, sc = sl.v_max_1, sl.v_max_2, sl.s_change
+        if not sl.has_change:
+            return v1, v1, math.inf, "none"
+        if problem.x0[0] >= sc:
+            return v2, v2, math.inf, "none"    # already past the change: v2 everywhere
+        return v1, v2, sc, ("drop" if v2 < v1 else "rise")
+
+    def _bounds(self, lim: tuple, lo: int, hi: int) -> np.ndarray:
+        """Stage bounds for the relaxation R(lo, hi) (lo == hi: the exact P(K))."""
+        v1, v2, sc, kind = lim
+        b = self._base.copy()
+        if kind == "none":
+            np.minimum(b[:, 0], v1, out=b[:, 0])
+            return b
+        k = self._stage
+        before, after = k < lo, k >= hi
+        vlim = np.where(before, v1, np.where(after, v2, max(v1, v2)))
+        np.minimum(b[:, 0], vlim, out=b[:, 0])
+        if kind == "drop":
+            b[before, 6] = sc
+        else:
+            b[after, 7] = sc
+        return b
+
+    def _warm_for(self, problem: PlanningProblem) -> Optional[tuple]:
+        """The previous solution shifted by one stage, if it matches this problem's start."""
+        if self._prev is None:
+            return None
+        res, _, x1 = self._prev
+        if not np.allclose(x1, problem.x0, rtol=0.0, atol=max(1e-2, 1e-3 * abs(x1[0]))):
+            # different start (not a shifted MPC step): a shifted guess would mislead; the IPM
+            # still accepts it as a starting point, so keep it only if close.
+            return None
+        U, E, T, L = res.warm
+        n = self.config.horizon
+
+        def shift(a: np.ndarray, width: int) -> np.ndarray:
+            a = a.reshape(n, width) if width > 1 else a.reshape(n)
+            out = np.empty_like(a)
+            out[:-1] = a[1:]
+            out[-1] = a[-1]
+            return out.reshape(-1)
+
+        return (shift(U, 1), shift(E, 10), shift(T, 21), shift(L, 21))
+
+    def _feasible_k(self, lim: tuple, X: np.ndarray, lo: int, hi: int) -> tuple[int, float]:
+        """Best crossing K in [lo, hi] for trajectory X and the extra L1 violation of P(K) beyond R(lo, hi)."""
+        v1, v2, sc, kind = lim
+        s, v = X[1:, 0], X[1:, 1]
+        n = self.config.horizon
+        if kind == "drop":
+            crossed = np.nonzero(s > sc + _S_TOL)[0]
+            k = (crossed[0] + 1) if crossed.size else n + 1
+        else:
+            crossed = np.nonzero(s >= sc - _S_TOL)[0]
+            k = (crossed[0] + 1) if crossed.size else n + 1
+        k = int(min(max(k, lo), hi))
+        b_relax = self._bounds(lim, lo, hi)
+        b_exact = self._bounds(lim, k, k)
+        extra = _l1_violation(s, v, b_exact) - _l1_violation(s, v, b_relax)
+        return k, float(max(extra, 0.0))
+
+    def _solve(self, problem: PlanningProblem, lead: Optional[np.ndarray]):
+        n = self.config.horizon
+        lim = self._limits(problem)
+        warm = self._warm_for(problem) if self.warm_start else None
+        x0 = problem.x0
+        n_solves = 0
+        iters = 0
+
+        def solve(lo: int, hi: int, ws=None) -> ConvexResult:
+            nonlocal n_solves, iters
+            r = self.ocp.solve(x0, self._bounds(lim, lo, hi), lead, ws)
+            n_solves += 1
+            iters += r.iterations
+            if not r.ok and ws is not None:  # a bad warm start must not cost correctness
+                r = self.ocp.solve(x0, self._bounds(lim, lo, hi), lead, None)
+                n_solves += 1
+                iters += r.iterations
+            return r
+
+        if lim[3] == "none":
+            r = solve(1, 1, warm)
+            return r, -1, n_solves, iters, True
+
+        best: Optional[ConvexResult] = None
+        k_best = -1
+        best_obj = math.inf
+        if self._prev is not None and warm is not None and self._prev[1] > 0:
+            k_seed = int(min(max(self._prev[1] - 1, 1), n + 1))
+            r = solve(k_seed, k_seed, warm)
+            if r.ok:
+                best, k_best, best_obj = r, k_seed, r.objective
+
+        if self.mode == "local":
+            if best is None:
+                root = solve(1, n + 1, warm)
+                k_seed, _ = self._feasible_k(lim, root.X, 1, n + 1)
+                r = solve(k_seed, k_seed, root.warm if root.ok else None)
+                if r.ok:
+                    best, k_best, best_obj = r, k_seed, r.objective
+            k_center = k_best
+            for dk in range(1, self.local_steps + 1):
+                for k in (k_center - dk, k_center + dk):
+                    if 1 <= k <= n + 1:
+                        r = solve(k, k, best.warm if best is not None else None)
+                        if r.ok and r.objective < best_obj:
+                            best, k_best, best_obj = r, k, r.objective
+            return best, k_best, n_solves, iters, False
+
+        # best-first branch-and-bound over K in [1, N+1]
+        heap: list[tuple[float, int, int, int]] = [(-math.inf, 0, 1, n + 1)]
+        counter = 1
+        parent_warm = {0: warm}
+        while heap:
+            lb, key, lo, hi = heapq.heappop(heap)
+            ws = parent_warm.pop(key, None)
+            if lb >= best_obj - self._tol(best_obj):
+                continue
+            r = solve(lo, hi, ws)
+            if not r.ok:
+                if lo == hi:
+                    continue  # this K could not be solved; others may
+                # cannot bound the range: split it blindly so every K still gets examined
+                mid = (lo + hi) // 2
+                for a, b in ((lo, mid), (mid + 1, hi)):
+                    heapq.heappush(heap, (lb, counter, a, b))
+                    counter += 1
+                continue
+            if r.objective >= best_obj - self._tol(best_obj):
+                continue
+            if lo == hi:
+                best, k_best, best_obj = r, lo, r.objective
+                continue
+            k, extra = self._feasible_k(lim, r.X, lo, hi)
+            if extra <= 1e-9:
+                best, k_best, best_obj = r, k, r.objective  # relaxation attained: optimal for the range
+                continue
+            if best is None:
+                # seed an incumbent at the relaxed solution's crossing
+                rk = solve(k, k, r.warm)
+                if rk.ok and rk.objective < best_obj:
+                    best, k_best, best_obj = rk, k, rk.objective
+            split = min(max(k, lo), hi - 1)
+            for a, b in ((lo, split), (split + 1, hi)):
+                if a == b and a == k_best:
+                    continue  # already solved exactly
+                heapq.heappush(heap, (r.objective, counter, a, b))
+                parent_warm[counter] = r.warm
+                counter += 1
+        return best, k_best, n_solves, iters, True
+
+    def _tol(self, best_obj: float) -> float:
+        if not math.isfinite(best_obj):
+            return 0.0
+        return self.bnb_rel_tol * max(1.0, abs(best_obj))
+
+    def _true_violation(self, problem: PlanningProblem, X: np.ndarray) -> float:
+        """Largest violation of the hard rows (box and true speed limit) over stages 1..N."""
+        c = self.config
+        s, v, a, j = X[1:, 0], X[1:, 1], X[1:, 2], X[1:, 3]
+        sl = problem.speed_limit
+        vlim = np.where(s < sl.s_change - _S_TOL, sl.v_max_1,
+                        np.where(s > sl.s_change + _S_TOL, sl.v_max_2, max(sl.v_max_1, sl.v_max_2)))
+        if not sl.has_change:
+            vlim = np.full_like(s, sl.v_max_1)
+        vhi = np.minimum(vlim, c.v_max)
+        viol = np.concatenate([v - vhi, c.v_min - v, a - c.a_max, c.a_min - a, j - c.j_max, c.j_min - j])
+        return float(max(viol.max(), 0.0))
+
+
+def _l1_violation(s: np.ndarray, v: np.ndarray, b: np.ndarray) -> float:
+    """Sum of violations of the speed and position rows of bounds b (the rows that differ between patterns)."""
+    tot = np.maximum(v - b[:, 0], 0.0).sum()
+    shi, slo = b[:, 6], b[:, 7]
+    m = shi < ABSENT / 10
+    if m.any():
+        tot += np.maximum(s[m] - shi[m], 0.0).sum()
+    m = slo > -ABSENT / 10
+    if m.any():
+        tot += np.maximum(slo[m] - s[m], 0.0).sum()
+    return float(tot)
+
+
+def _status_text(r: ConvexResult) -> str:
+    from .convex import STATUS_TEXT
+
+    return STATUS_TEXT.get(r.status, str(r.status))
+
+
+def make_mpc(cfg: OcpConfig, **kwargs) -> MpcPlanner:
+    """Factory registered as ``mpc``."""
+    return MpcPlanner(cfg, **kwargs)
+
+
+def make_mpc_casadi(cfg: OcpConfig, **kwargs) -> MpcPlanner:
+    """Factory registered as ``mpc_casadi`` (IPOPT engine)."""
+    kwargs.setdefault("engine", "casadi")
+    kwargs.setdefault("name", "mpc_casadi")
+    return MpcPlanner(cfg, **kwargs)

@@ -1,0 +1,60 @@
+"""Random planning problems from the paper's training distribution (used by benchmarks and datasets).
+
+Initial ego state uniform in the box constraints (s = 0); a lead ahead (gap uniform in
+[d_min, 150] m, speed uniform in [v_min, v_max], acceleration uniform in [a_min, a_max]) predicted
+with the paper's forward prediction; with probability ``p_change`` a speed-limit change (second
+limit and its position ``s_change`` uniform in [5, 150] m), otherwise one limit; both limits
+uniform in [10, v_max]. With probability ``p_cutin`` a cut-in: from a random stage on, the
+prediction is that of a different, closer car (gap uniform between d_min and the original
+lead's gap at that stage). Instances where a crash is unavoidable are filtered out by the caller
+(``is_crash_free``), as the paper does, because only a solve can tell.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .config import OcpConfig
+from .prediction import predict_lead
+from .types import PlanningProblem
+
+
+@dataclasses.dataclass(frozen=True)
+class SampleInfo:
+    """What was drawn: whether the instance has a speed-limit change and/or a cut-in, and at which stage."""
+
+    has_change: bool
+    has_cutin: bool
+    cutin_stage: int
+
+
+def sample_problem(rng: np.random.Generator, cfg: OcpConfig, p_change: float = 1 / 3,
+                   p_cutin: float = 1 / 3) -> tuple[PlanningProblem, SampleInfo]:
+    """One random problem and what was drawn. Deterministic for a given generator state."""
+    n, c = cfg.horizon, cfg
+    x0 = np.array([0.0, rng.uniform(c.v_min, c.v_max), rng.uniform(c.a_min, c.a_max),
+                   rng.uniform(c.j_min, c.j_max)])
+    gap = rng.uniform(c.d_min, 150.0)
+    lead = predict_lead(gap, rng.uniform(c.v_min, c.v_max), rng.uniform(c.a_min, c.a_max), n, c.t_d, c.t_acc)
+    has_cutin = rng.uniform() < p_cutin
+    k_c = -1
+    if has_cutin:
+        k_c = int(rng.integers(0, n + 1))
+        gap_k = lead[k_c, 0] - 0.0
+        s_new = rng.uniform(min(c.d_min, gap_k), gap_k)
+        other = predict_lead(s_new, rng.uniform(c.v_min, c.v_max), rng.uniform(c.a_min, c.a_max),
+                             n - k_c, c.t_d, c.t_acc)
+        lead[k_c:] = other
+    v1 = rng.uniform(10.0, c.v_max)
+    has_change = rng.uniform() < p_change
+    if has_change:
+        limit = (v1, rng.uniform(10.0, c.v_max), rng.uniform(5.0, 150.0))
+    else:
+        limit = (v1, v1, float("inf"))
+    return PlanningProblem(x0=x0, lead=lead, speed_limit=limit), SampleInfo(has_change, has_cutin, k_c)
+
+
+def is_crash_free(max_distance_slack: float, tol: float = 1e-3) -> bool:
+    """The paper's filter: keep an instance when the optimal plan keeps the safety distance (slack <= tol m)."""
+    return max_distance_slack <= tol
