@@ -18,6 +18,9 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#ifdef PLX_DEBUG
+#include <stdio.h>
+#endif
 
 #define NR 21      /* rows per stage */
 #define NB 8       /* exact-penalty box rows per stage */
@@ -122,7 +125,8 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
     prob_t p = {N, A, B, x0, wa, wj, wu, ws, scal[0], scal[1], scal[2], scal[3], scal[4], scal[5],
                 bnd, has_lead, lead, NULL};
     const double tol = scal[6];
-    int status = 1, it = 0;
+    const double loose = 1e-6;   /* accepted when numerics stall (status 3) */
+    int status = 1, it = 0, last_loose = 0;
     const int nrow = N * NR;
     /* workspace */
     size_t nd = (size_t)nrow * 6 + (size_t)N * (16 + 4 + 4 + 3) + (size_t)(N + 1) * (16 + 4 + 8) + (size_t)N * NE * 3 + 64;
@@ -161,25 +165,48 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
     }
 
     if (!warm) {
-        /* Initial controls: jerk-limited return of a and j to zero (a mild, bounded trajectory). */
-        double x[4]; memcpy(x, x0, sizeof x);
+        /* Initial controls: jerk-limited tracking of a constant acceleration target (then a -> 0
+         * at standstill). Targets from 0 down to a_min are tried; the first that keeps the
+         * safety distance (or the least-violating one) starts the iteration. */
         double h = A[1]; /* A[0][1] = t_d */
-        for (int k = 0; k < N; ++k) {
-            double jt = -x[2] / (2.0 * h);
-            const double *b = bnd + NB * k;
-            if (fabs(b[4]) < BIG && jt > b[4]) jt = b[4];
-            if (fabs(b[5]) < BIG && jt < b[5]) jt = b[5];
-            U[k] = (jt - x[3]) / h;
-            double y[4];
-            for (int i = 0; i < 4; ++i)
-                y[i] = A[4 * i] * x[0] + A[4 * i + 1] * x[1] + A[4 * i + 2] * x[2] + A[4 * i + 3] * x[3] + B[i] * U[k];
-            memcpy(x, y, sizeof x);
+        double targets[5] = {0.0, -1.0, -2.5, -4.0, -1e3};
+        double best_viol = INFINITY;
+        double *Ut = (double *)malloc(sizeof(double) * (size_t)N);
+        for (int ti = 0; ti < 5 && Ut; ++ti) {
+            double x[4]; memcpy(x, x0, sizeof x);
+            double viol = 0.0;
+            for (int k = 0; k < N; ++k) {
+                const double *b = bnd + NB * k;
+                double at = targets[ti];
+                if (fabs(b[3]) < BIG && at < b[3]) at = b[3];
+                double jlo = fabs(b[5]) < BIG ? b[5] : -1e3, jhi = fabs(b[4]) < BIG ? b[4] : 1e3;
+                /* release the brake in time to reach v = 0 with a = 0 */
+                if (x[2] < 0 && x[1] <= x[2] * x[2] / (2.0 * jhi) + 1e-9) at = 0.0;
+                double jt = (at - x[2]) / (2.0 * h);
+                if (jt > jhi) jt = jhi;
+                if (jt < jlo) jt = jlo;
+                Ut[k] = (jt - x[3]) / h;
+                double y[4];
+                for (int i = 0; i < 4; ++i)
+                    y[i] = A[4 * i] * x[0] + A[4 * i + 1] * x[1] + A[4 * i + 2] * x[2] + A[4 * i + 3] * x[3] + B[i] * Ut[k];
+                memcpy(x, y, sizeof x);
+                if (has_lead) {
+                    double sl = lead[2 * k], vl = lead[2 * k + 1];
+                    double c1 = (x[1] * x[1] - vl * vl) / (2.0 * p.ab) + x[1] * p.tb + x[0] - sl;
+                    double c2 = p.dmin + x[0] - sl;
+                    double cm = c1 > c2 ? c1 : c2;
+                    if (cm > viol) viol = cm;
+                }
+            }
+            if (viol < best_viol) { best_viol = viol; memcpy(U, Ut, sizeof(double) * (size_t)N); }
+            if (viol <= 0.0) break;
         }
+        free(Ut);
     }
     rollout(&p, U, X);
     /* Starting point. Cold: well-centred slacks (t * lam = mu0 on every row, sigma-rows at their
      * exact-penalty multiplier rho - lam). Warm: the given iterate, pushed off the boundary. */
-    const double mu0 = 1.0;
+    const double mu0 = scal[7];
     for (int k = 1; k <= N; ++k) {
         double *e = E + NE * (k - 1);
         const double *x = X + 4 * k;
@@ -207,6 +234,7 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
             if (!warm) {
                 t[i] = -c[i] > 1e-8 ? -c[i] : 1e-8;
                 l[i] = mu0 / t[i];
+                if (i == 16 || i == 17) { double ld = scal[8] * p.wd * e[8]; if (ld > l[i]) { l[i] = ld; } }
             } else {
                 if (t[i] < 1e-12) t[i] = 1e-12;
                 if (l[i] < 1e-12) l[i] = 1e-12;
@@ -270,9 +298,13 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                 memcpy(pi, npi, sizeof pi);
             }
         }
+#ifdef PLX_DEBUG
+        fprintf(stderr, "it %3d stat %.3e prim %.3e mu %.3e f %.10e\n", it, stat, prim, mu, objective(&p, U, X, E));
+#endif
         if (stat <= tol && prim <= tol && mu <= 0.1 * tol) { status = 0; break; }
-        if (it == max_iter) { status = 1; break; }
+        if (it == max_iter) { status = last_loose ? 3 : 1; break; }
         if (!isfinite(stat) || !isfinite(prim) || !isfinite(mu)) { status = 2; break; }
+        if (stat <= loose && prim <= loose && mu <= loose) last_loose = 1; else last_loose = 0;
 
         /* ---- factorisation: stage Hessians with extras eliminated, Riccati backward ---- */
         for (int k = 1; k <= N; ++k) {
@@ -335,7 +367,7 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                         Pk[4 * i + j] = Q[4 * i + j] + A[i] * PA[j] + A[4 + i] * PA[4 + j] + A[8 + i] * PA[8 + j] + A[12 + i] * PA[12 + j] - M[i] * M[j] / G;
             }
         }
-        if (bad) { status = 2; break; }
+        if (bad) { status = last_loose ? 3 : 2; break; }
 
         /* ---- two solves with the same factorisation: predictor (pass 0), corrector (pass 1) ---- */
         double sigma_c = 0.0, alpha = 1.0;
@@ -453,6 +485,9 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                 if (sigma_c > 1.0) sigma_c = 1.0;
                 /* keep DT, DL of the affine step for the corrector term */
             } else {
+#ifdef PLX_DEBUG
+                fprintf(stderr, "      amax %.3e sigma %.3e\n", amax, sigma_c);
+#endif
                 alpha = amax * tau_min;
                 if (alpha > 1.0) alpha = 1.0;
             }

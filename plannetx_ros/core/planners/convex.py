@@ -31,7 +31,8 @@ log = logging.getLogger(__name__)
 ABSENT = 1e20          # marks a bound row as absent (anything >= 1e19)
 N_ROWS = 21            # rows per stage in the C layout
 N_EXTRA = 10           # extra variables per stage: 8 L1 slacks, zeta (distance), zetaA (terminal)
-STATUS_TEXT = {0: "converged", 1: "iteration limit", 2: "numerical failure"}
+STATUS_TEXT = {0: "converged", 1: "iteration limit", 2: "numerical failure",
+               3: "converged to 1e-6 (numerical limit)"}
 
 
 @dataclasses.dataclass
@@ -51,14 +52,14 @@ class ConvexResult:
 
     @property
     def ok(self) -> bool:
-        return self.status == 0
+        return self.status in (0, 3)
 
 
 class ConvexOcp:
     """Builds everything that does not change between solves once (matrices, weights, buffers)."""
 
     def __init__(self, cfg: OcpConfig, engine: str = "ipm", exact_penalty: float = 1e5,
-                 tol: float = 1e-8, max_iter: int = 200) -> None:
+                 tol: float = 1e-8, max_iter: int = 200, mu0: float = 1.0, lam_dist0: float = 0.0) -> None:
         if engine not in ("ipm", "casadi"):
             raise ValueError(f"engine must be one of 'ipm', 'casadi', got {engine!r}")
         if not exact_penalty > 0:
@@ -77,7 +78,7 @@ class ConvexOcp:
         self.ws = np.ascontiguousarray(cfg.w_s * disc)
         self.wu = np.ascontiguousarray(cfg.w_u * disc[:n])
         self.scal = np.array([cfg.w_slack_dist, cfg.w_slack_a_terminal, self.rho, cfg.d_min,
-                              cfg.t_brake, cfg.a_brake, self.tol])
+                              cfg.t_brake, cfg.a_brake, self.tol, mu0, lam_dist0])
         if engine == "ipm":
             self._init_ipm()
         else:

@@ -264,7 +264,7 @@ class MpcPlanner:
                 continue
             if best is None:
                 # seed an incumbent at the relaxed solution's crossing
-                rk = solve(k, k, r.warm)
+                rk = solve(k, k)
                 if rk.ok and rk.objective < best_obj:
                     best, k_best, best_obj = rk, k, rk.objective
             split = min(max(k, lo), hi - 1)
@@ -272,7 +272,7 @@ class MpcPlanner:
                 if a == b and a == k_best:
                     continue  # already solved exactly
                 heapq.heappush(heap, (r.objective, counter, a, b))
-                parent_warm[counter] = r.warm
+                parent_warm[counter] = None  # IPM warm starts from a parent cost more iterations than a cold start
                 counter += 1
         return best, k_best, n_solves, iters, True
 

@@ -1,0 +1,1 @@
+"""Subcommands of ``plannetx-ros`` (see ``plannetx_ros.cli.COMMANDS``)."""

@@ -1,0 +1,30 @@
+"""ament_python package plannetx_ros (works with `pip install .` and `colcon build`)."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "plannetx_ros"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(include=["plannetx_ros", "plannetx_ros.*", "msg_adapters", "msg_adapters.*"]),
+    package_data={"plannetx_ros.core.planners": ["_ipm.c"], "plannetx_ros": ["models/*.pt", "models/*.json"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/params", glob("params/*.yaml")),
+    ],
+    install_requires=["setuptools", "numpy", "pyyaml", "casadi"],
+    zip_safe=False,
+    maintainer="plannetx_ros developers",
+    maintainer_email="dev@plannetx.invalid",
+    description="PlanNetX longitudinal planning (MPC + learned) for ROS 2 Jazzy",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "plannetx-ros = plannetx_ros.cli:main",
+        ],
+    },
+)
