@@ -58,3 +58,21 @@ def sample_problem(rng: np.random.Generator, cfg: OcpConfig, p_change: float = 1
 def is_crash_free(max_distance_slack: float, tol: float = 1e-3) -> bool:
     """The paper's filter: keep an instance when the optimal plan keeps the safety distance (slack <= tol m)."""
     return max_distance_slack <= tol
+
+
+def next_step_problem(problem: PlanningProblem, plan_states: np.ndarray, t_d: float) -> PlanningProblem:
+    """The following MPC step: ego moved to the plan's stage 1, lead prediction shifted by one stage.
+
+    The lead's last point is extrapolated at its last speed and acceleration (non-negative speed),
+    the speed limit stays where it is (absolute s). Used for warm-start benchmarks and tests.
+    """
+    x1 = np.array(plan_states[1], dtype=np.float64)
+    x1[1] = max(x1[1], 0.0)
+    lead = None
+    if problem.lead is not None:
+        lead = np.empty_like(problem.lead)
+        lead[:-1] = problem.lead[1:]
+        s, v, a = problem.lead[-1]
+        v_next = max(v + a * t_d, 0.0)
+        lead[-1] = [s + 0.5 * (v + v_next) * t_d, v_next, a if v_next > 0 else 0.0]
+    return PlanningProblem(x0=x1, lead=lead, speed_limit=problem.speed_limit)

@@ -165,7 +165,8 @@ class PlanStatus:
     fallback_used: bool = False
     message: str = ""
     objective: float = math.nan
-    max_slack: float = 0.0
+    max_slack: float = 0.0        # largest safety-distance slack [m] (> 0: the distance is violated)
+    max_violation: float = 0.0    # largest violation of a hard row (box, speed limit) [SI units]
     convex_solves: int = 0
     crossing_stage: int = -1
     globally_optimal: bool = False

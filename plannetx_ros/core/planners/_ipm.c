@@ -213,41 +213,44 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
         const unsigned char *a = act + NR * (k - 1);
         const double *b = bnd + NB * (k - 1);
         double *t = T + NR * (k - 1), *l = L + NR * (k - 1), *c = C + NR * (k - 1);
-        if (!warm) {
-            for (int q = 0; q < NE; ++q) e[q] = 0.0;
-            for (int m = 0; m < NB; ++m) if (a[m]) {
-                double g = SG[m] * (x[COMP[m]] - b[m]);
-                e[m] = (g > 0 ? g : 0) + mu0 / p.rho;
-            }
-            if (a[16]) {
-                double sl = lead[2 * (k - 1)], vl = lead[2 * (k - 1) + 1];
-                double c1 = (x[1] * x[1] - vl * vl) / (2.0 * p.ab) + x[1] * p.tb + x[0] - sl;
-                double c2 = p.dmin + x[0] - sl;
-                double cm = c1 > c2 ? c1 : c2;
-                e[8] = (cm > 0 ? cm : 0) + 1.0;
-            }
-            if (a[19]) e[9] = fabs(x[2]) + 1.0;
+        /* rows without a usable previous multiplier (cold start, or inactive in the warm
+         * iterate) get the cold initialisation; the others keep lam and re-derive t */
+        unsigned char fresh[NR];
+        for (int i = 0; i < NR; ++i) fresh[i] = !warm || !(l[i] > 0.0);
+        if (!warm) for (int q = 0; q < NE; ++q) e[q] = 0.0;
+        for (int m = 0; m < NB; ++m) if (a[m] && (fresh[m] || fresh[NB + m])) {
+            double g = SG[m] * (x[COMP[m]] - b[m]);
+            e[m] = (g > 0 ? g : 0) + mu0 / p.rho;
+            fresh[m] = fresh[NB + m] = 1;
         }
+        if (a[16] && (fresh[16] || fresh[17] || fresh[18])) {
+            double sl = lead[2 * (k - 1)], vl = lead[2 * (k - 1) + 1];
+            double c1 = (x[1] * x[1] - vl * vl) / (2.0 * p.ab) + x[1] * p.tb + x[0] - sl;
+            double c2 = p.dmin + x[0] - sl;
+            double cm = c1 > c2 ? c1 : c2;
+            e[8] = (cm > 0 ? cm : 0) + 1.0;
+            fresh[16] = fresh[17] = fresh[18] = 1;
+        }
+        if (a[19] && (fresh[19] || fresh[20])) { e[9] = fabs(x[2]) + 1.0; fresh[19] = fresh[20] = 1; }
         rows(&p, k, x, e, c);
         for (int i = 0; i < NR; ++i) {
             if (!a[i]) { t[i] = 1.0; l[i] = 0.0; continue; }
-            if (!warm) {
+            if (fresh[i]) {
                 t[i] = -c[i] > 1e-8 ? -c[i] : 1e-8;
                 l[i] = mu0 / t[i];
                 if (i == 16 || i == 17) { double ld = scal[8] * p.wd * e[8]; if (ld > l[i]) { l[i] = ld; } }
             } else {
-                if (t[i] < 1e-12) t[i] = 1e-12;
-                if (l[i] < 1e-12) l[i] = 1e-12;
-                double prod = t[i] * l[i], muw = 1e-4;
-                if (prod < muw) { if (l[i] > t[i]) t[i] = muw / l[i]; else l[i] = muw / t[i]; }
+                const double muw = 1e-3;
+                t[i] = -c[i] > 1e-6 ? -c[i] : 1e-6;
+                if (l[i] < 1e-8) l[i] = 1e-8;
+                if (t[i] * l[i] < muw) { if (l[i] > t[i]) t[i] = muw / l[i]; else l[i] = muw / t[i]; }
             }
         }
-        if (!warm) {
-            for (int m = 0; m < NB; ++m) if (a[m]) {
-                if (l[m] > 0.5 * p.rho) l[m] = 0.5 * p.rho;
-                l[NB + m] = p.rho - l[m];
-                t[NB + m] = e[m];
-            }
+        for (int m = 0; m < NB; ++m) if (a[m]) {
+            /* sigma-row multiplier from its stationarity: rho - lam_row */
+            if (l[m] > 0.5 * p.rho) l[m] = 0.5 * p.rho;
+            l[NB + m] = p.rho - l[m];
+            if (fresh[m]) t[NB + m] = e[m];
         }
     }
 
@@ -301,10 +304,20 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
 #ifdef PLX_DEBUG
         fprintf(stderr, "it %3d stat %.3e prim %.3e mu %.3e f %.10e\n", it, stat, prim, mu, objective(&p, U, X, E));
 #endif
-        if (stat <= tol && prim <= tol && mu <= 0.1 * tol) { status = 0; break; }
+        /* relative stopping: scale by the largest cost-gradient entry (huge when a crash is
+         * unavoidable and the distance slack carries the objective) */
+        double fscale = 1.0;
+        for (int k = 0; k < N; ++k) { double g = fabs(2.0 * wu[k] * U[k]); if (g > fscale) fscale = g; }
+        for (int k = 1; k <= N; ++k) {
+            const double *e = E + NE * (k - 1);
+            double g1 = 2.0 * p.wd * e[8], g2 = 2.0 * p.waN * e[9];
+            if (g1 > fscale) fscale = g1;
+            if (g2 > fscale) fscale = g2;
+        }
+        if (stat <= tol * fscale && prim <= tol && mu <= 0.1 * tol * fscale) { status = 0; break; }
         if (it == max_iter) { status = last_loose ? 3 : 1; break; }
         if (!isfinite(stat) || !isfinite(prim) || !isfinite(mu)) { status = 2; break; }
-        if (stat <= loose && prim <= loose && mu <= loose) last_loose = 1; else last_loose = 0;
+        if (stat <= loose * fscale && prim <= loose && mu <= loose * fscale) last_loose = 1; else last_loose = 0;
 
         /* ---- factorisation: stage Hessians with extras eliminated, Riccati backward ---- */
         for (int k = 1; k <= N; ++k) {

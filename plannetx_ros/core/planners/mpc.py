@@ -77,6 +77,15 @@ class MpcPlanner:
         """Forget the warm start (call when the scenario jumps)."""
         self._prev = None
 
+    @property
+    def memory(self):
+        """Opaque warm-start memory (previous solution and crossing stage); settable, for benchmarks."""
+        return self._prev
+
+    @memory.setter
+    def memory(self, value) -> None:
+        self._prev = value
+
     def plan(self, problem: PlanningProblem) -> Plan:
         t0 = time.perf_counter()
         cfg = self.config
@@ -108,7 +117,7 @@ class MpcPlanner:
         status = PlanStatus(planner=self.name, success=success, solver_status="optimal" if exact else "local",
                             solve_time_s=time.perf_counter() - t0, iterations=iters, fallback_used=False,
                             message="; ".join(msgs) or "ok", objective=best.objective,
-                            max_slack=max(best.max_zeta, viol), convex_solves=n_solves,
+                            max_slack=best.max_zeta, max_violation=viol, convex_solves=n_solves,
                             crossing_stage=k_best, globally_optimal=exact)
         return Plan(X, best.U, status)
 
@@ -237,7 +246,9 @@ class MpcPlanner:
         # best-first branch-and-bound over K in [1, N+1]
         heap: list[tuple[float, int, int, int]] = [(-math.inf, 0, 1, n + 1)]
         counter = 1
-        parent_warm = {0: warm}
+        # IPM warm starts pay off for the same pattern (the seeded K) and for the root relaxation
+        # started from the seeded K's solution (feasible for the looser rows); not from parents.
+        parent_warm: dict = {0: best.warm if best is not None else None}
         while heap:
             lb, key, lo, hi = heapq.heappop(heap)
             ws = parent_warm.pop(key, None)

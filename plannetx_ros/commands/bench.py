@@ -1,0 +1,124 @@
+"""`plannetx-ros bench mpc`: MPC planning time with the paper's method.
+
+Instances from the paper's training distribution (``core.sampling``), crash-unavoidable ones
+dropped; each instance solved ``--repeats`` times, the minimum kept; then the median and the 95 %
+quantile across instances. Cold: no memory. Warm: the next MPC step (ego at the plan's stage 1,
+lead prediction shifted), warm-started from the shifted previous solution and crossing stage.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import platform
+import time
+
+import numpy as np
+
+
+def register(p: argparse.ArgumentParser) -> None:
+    sub = p.add_subparsers(dest="target", metavar="<target>", required=True)
+    m = sub.add_parser("mpc", help="MPC cold and warm planning time")
+    m.add_argument("--instances", type=int, default=200, help="number of crash-free instances (default 200)")
+    m.add_argument("--repeats", type=int, default=20, help="solves per instance, minimum kept (default 20)")
+    m.add_argument("--seed", type=int, default=0, help="instance seed (default 0)")
+    m.add_argument("--planner", default="mpc", help="registered MPC backend to time (default mpc)")
+    m.add_argument("--mode", choices=["global", "local"], default="global", help="mpc mode (default global)")
+    m.add_argument("--config", default=None, help="OcpConfig YAML (default: built-in defaults = params/ocp.yaml)")
+    m.add_argument("--json", default=None, help="also write the results to this JSON file")
+    m.set_defaults(func=run_mpc)
+    pl = sub.add_parser("planners", help="learned planners vs MPC (delegates to `bench-planners`)")
+    pl.add_argument("rest", nargs=argparse.REMAINDER)
+    pl.set_defaults(func=run_planners)
+
+
+def run_planners(args: argparse.Namespace) -> int:
+    from .. import cli
+
+    if "bench-planners" not in cli.COMMANDS:
+        raise ValueError("bench planners: no learned planners are installed in this version")
+    return cli.main(["bench-planners", *args.rest])
+
+
+def _quantiles(x: np.ndarray) -> dict:
+    return {"median_ms": float(np.median(x) * 1e3), "p95_ms": float(np.quantile(x, 0.95) * 1e3),
+            "max_ms": float(np.max(x) * 1e3)}
+
+
+def run_mpc(args: argparse.Namespace) -> int:
+    from ..core.config import OcpConfig
+    from ..core.planners import make_planner
+    from ..core.sampling import is_crash_free, next_step_problem, sample_problem
+
+    if args.instances < 1 or args.repeats < 1:
+        raise ValueError("--instances and --repeats must be >= 1")
+    cfg = OcpConfig.from_yaml(args.config) if args.config else OcpConfig()
+    kwargs = {"mode": args.mode} if args.planner.startswith("mpc") else {}
+    planner = make_planner(args.planner, cfg, **kwargs)
+    rng = np.random.default_rng(args.seed)
+    rows = []
+    drawn = 0
+    t_start = time.perf_counter()
+    while len(rows) < args.instances:
+        problem, info = sample_problem(rng, cfg)
+        drawn += 1
+        planner.reset()
+        first = planner.plan(problem)
+        if not is_crash_free(first.status.max_slack) and not first.status.fallback_used:
+            continue
+        mem = getattr(planner, "memory", None)
+        nxt = next_step_problem(problem, first.states, cfg.t_d)
+        cold, warm = np.inf, np.inf
+        for _ in range(args.repeats):
+            planner.reset()
+            t0 = time.perf_counter()
+            pc = planner.plan(problem)
+            cold = min(cold, time.perf_counter() - t0)
+        for _ in range(args.repeats):
+            if mem is not None:
+                planner.memory = mem
+            t0 = time.perf_counter()
+            pw = planner.plan(nxt)
+            warm = min(warm, time.perf_counter() - t0)
+        rows.append({"change": info.has_change, "cutin": info.has_cutin, "cold_s": cold, "warm_s": warm,
+                     "cold_iters": pc.status.iterations, "warm_iters": pw.status.iterations,
+                     "cold_solves": pc.status.convex_solves, "warm_solves": pw.status.convex_solves,
+                     "cold_fail": bool(pc.status.fallback_used), "warm_fail": bool(pw.status.fallback_used)})
+        print(f"\r{len(rows)}/{args.instances} instances", end="", flush=True)
+    print()
+    cold = np.array([r["cold_s"] for r in rows])
+    warm = np.array([r["warm_s"] for r in rows])
+    change = np.array([r["change"] for r in rows])
+    result = {
+        "date": _dt.date.today().isoformat(), "machine": platform.processor() or platform.machine(),
+        "planner": args.planner, "mode": args.mode, "instances": len(rows), "drawn": drawn,
+        "rejected_crash": drawn - len(rows), "repeats": args.repeats, "seed": args.seed,
+        "cold": _quantiles(cold), "warm": _quantiles(warm),
+        "cold_change": _quantiles(cold[change]) if change.any() else None,
+        "warm_change": _quantiles(warm[change]) if change.any() else None,
+        "iterations": {"cold_mean": float(np.mean([r["cold_iters"] for r in rows])),
+                       "warm_mean": float(np.mean([r["warm_iters"] for r in rows]))},
+        "convex_solves": {"cold_mean": float(np.mean([r["cold_solves"] for r in rows])),
+                          "cold_max": int(np.max([r["cold_solves"] for r in rows])),
+                          "warm_mean": float(np.mean([r["warm_solves"] for r in rows])),
+                          "warm_max": int(np.max([r["warm_solves"] for r in rows]))},
+        "failures": {"cold": int(sum(r["cold_fail"] for r in rows)), "warm": int(sum(r["warm_fail"] for r in rows))},
+        "wall_s": time.perf_counter() - t_start,
+    }
+    print(f"planner {args.planner} ({args.mode}), {len(rows)} crash-free instances "
+          f"({drawn - len(rows)} of {drawn} drawn rejected), min of {args.repeats} solves each")
+    print(f"{'':22s} {'median ms':>10s} {'p95 ms':>10s} {'max ms':>10s}")
+    for key, label in (("cold", "cold (all)"), ("warm", "warm (all)"), ("cold_change", "cold (limit change)"),
+                       ("warm_change", "warm (limit change)")):
+        q = result[key]
+        if q:
+            print(f"{label:22s} {q['median_ms']:10.3f} {q['p95_ms']:10.3f} {q['max_ms']:10.3f}")
+    it, cs, fl = result["iterations"], result["convex_solves"], result["failures"]
+    print(f"IPM iterations per plan (mean): cold {it['cold_mean']:.1f}, warm {it['warm_mean']:.1f}")
+    print(f"convex solves per plan: cold mean {cs['cold_mean']:.2f} max {cs['cold_max']}, "
+          f"warm mean {cs['warm_mean']:.2f} max {cs['warm_max']}")
+    print(f"failures (fallback plans): cold {fl['cold']}, warm {fl['warm']}")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump({"summary": result, "instances": rows}, fh, indent=2)
+    return 0
