@@ -14,6 +14,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("plannetx_ros.commands.bench", "planning-time benchmarks (paper method): `bench mpc`"),
     "plan": ("plannetx_ros.commands.plan", "solve one planning problem given on the command line and print the plan"),
     "planners": ("plannetx_ros.commands.planners", "list the registered planner backends"),
+    "dataset": ("plannetx_ros.commands.dataset", "generate the expert dataset (sharded, resumable) with the mpc backend"),
+    "train": ("plannetx_ros.commands.train", "train a learned planner (plannetx, plannetx_enc, bc, plannetx_lu) from YAML"),
+    "evaluate": ("plannetx_ros.commands.evaluate", "open-loop metrics on the test set (the paper's Table 1)"),
+    "bench-planners": ("plannetx_ros.commands.bench_planners", "planning/policy time of all planners (paper method)"),
 }
 
 

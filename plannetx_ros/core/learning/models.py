@@ -1,0 +1,205 @@
+"""The learned planners in PyTorch: BC, PlanNetX (stage-wise policy rolled out through the exact
+dynamics) and PlanNetXEnc (the same with a Transformer encoder over the parameter matrix).
+
+Shapes: B = batch, N = horizon. Inputs are x0 (B, 4) [s, v, a, j] and P (B, N+1, 6) (see
+``dataset.problem_params``). PlanNetX/PlanNetXEnc return X (B, N+1, 4) and U (B, N); BC returns
+u0 (B,). The roll-out uses ``A_d, B_d`` from :func:`plannetx_ros.core.dynamics.discrete_matrices`
+(the single definition of the dynamics), stored as buffers in the model's dtype.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from ..config import OcpConfig
+from ..dynamics import discrete_matrices
+from .normalize import (D_CHANGE_MAX, D_CHANGE_MIN, N_STAGE, control_scale, stage_normalizer)
+
+MODEL_CLASSES = ("PlanNetX", "PlanNetXEnc", "BC")
+
+
+def mlp(n_in: int, width: int, depth: int, n_out: int = 1) -> nn.Sequential:
+    """``depth`` hidden ReLU layers of ``width`` units, then a linear output layer."""
+    if depth < 1 or width < 1:
+        raise ValueError(f"mlp: width and depth must be >= 1, got width={width}, depth={depth}")
+    layers: list[nn.Module] = []
+    d = n_in
+    for _ in range(depth):
+        layers += [nn.Linear(d, width), nn.ReLU()]
+        d = width
+    layers.append(nn.Linear(d, n_out))
+    return nn.Sequential(*layers)
+
+
+def torch_rollout(x0: torch.Tensor, U: torch.Tensor, a_d: torch.Tensor, b_d: torch.Tensor) -> torch.Tensor:
+    """States (B, N+1, 4) from x0 (B, 4) under controls U (B, N): x_{k+1} = A_d x_k + B_d u_k."""
+    xs = [x0]
+    x = x0
+    for k in range(U.shape[1]):
+        x = x @ a_d.T + U[:, k:k + 1] * b_d
+        xs.append(x)
+    return torch.stack(xs, dim=1)
+
+
+class _Base(nn.Module):
+    """Shared buffers: dynamics, feature normalisation, control scale."""
+
+    def __init__(self, cfg: OcpConfig) -> None:
+        super().__init__()
+        self.horizon = cfg.horizon
+        self.t_d = cfg.t_d
+        a_d, b_d = discrete_matrices(cfg.t_d)
+        norm = stage_normalizer(cfg)
+        self.register_buffer("a_d", torch.tensor(np.array(a_d), dtype=torch.float32))
+        self.register_buffer("b_d", torch.tensor(np.array(b_d), dtype=torch.float32))
+        self.register_buffer("feat_scale", torch.tensor(norm.scale, dtype=torch.float32))
+        self.register_buffer("feat_offset", torch.tensor(norm.offset, dtype=torch.float32))
+        self.u_scale = float(control_scale(cfg))
+
+    def stage_features(self, x: torch.Tensor, p: torch.Tensor, k: int) -> torch.Tensor:
+        """Normalised stage features (B, N_STAGE) of state x (B, 4) and stage parameters p (B, 6)."""
+        s = x[:, 0:1]
+        t = torch.full_like(s, k * self.t_d)
+        dch = torch.clamp(p[:, 5:6] - s, D_CHANGE_MIN, D_CHANGE_MAX)
+        f = torch.cat([x[:, 1:4], p[:, 0:1] - s, p[:, 1:5], dch, t], dim=1)
+        return f * self.feat_scale + self.feat_offset
+
+
+class PlanNetX(_Base):
+    """pi(x_k, p_k, t_k) -> u_k (an MLP), rolled out from x0 through the exact dynamics."""
+
+    def __init__(self, cfg: OcpConfig, width: int = 256, depth: int = 3) -> None:
+        super().__init__(cfg)
+        self.width, self.depth = width, depth
+        self.policy = mlp(self._policy_inputs(), width, depth)
+
+    def _policy_inputs(self) -> int:
+        return N_STAGE
+
+    def encode(self, x0: torch.Tensor, P: torch.Tensor) -> torch.Tensor | None:
+        """Latent z (B, N, n_z) or None (PlanNetX has no encoder)."""
+        return None
+
+    def forward(self, x0: torch.Tensor, P: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Roll-out: X (B, N+1, 4), U (B, N)."""
+        z = self.encode(x0, P)
+        x = x0
+        xs, us = [x0], []
+        for k in range(self.horizon):
+            f = self.stage_features(x, P[:, k], k)
+            if z is not None:
+                f = torch.cat([f, z[:, k]], dim=1)
+            u = self.policy(f)[:, 0] * self.u_scale
+            x = x @ self.a_d.T + u[:, None] * self.b_d
+            xs.append(x)
+            us.append(u)
+        return torch.stack(xs, dim=1), torch.stack(us, dim=1)
+
+
+class PlanNetXEnc(PlanNetX):
+    """PlanNetX with a Transformer encoder psi(P, T) -> Z (B, N, emb): tokens (p_k, t_k), linear
+    embedding, learned positional encoding, ``layers`` self-attention layers with ``heads`` heads."""
+
+    N_TOKEN = 7  # s_lead - s0, v_lead, a_lead, v_max_1, v_max_2, clip(s_change - s0), t
+
+    def __init__(self, cfg: OcpConfig, width: int = 256, depth: int = 3, emb: int = 32, heads: int = 4,
+                 layers: int = 3, ff: int = 64) -> None:
+        self.emb, self.heads, self.layers, self.ff = emb, heads, layers, ff
+        super().__init__(cfg, width, depth)
+        self.embed = nn.Linear(self.N_TOKEN, emb)
+        self.pos = nn.Parameter(torch.zeros(cfg.horizon, emb))
+        nn.init.normal_(self.pos, std=0.02)
+        layer = nn.TransformerEncoderLayer(emb, heads, dim_feedforward=ff, dropout=0.0, batch_first=True)
+        self.encoder = nn.TransformerEncoder(layer, layers, enable_nested_tensor=False)
+        idx = [3, 4, 5, 6, 7, 8, 9]  # gap, v_lead, a_lead, v_max_1, v_max_2, d_change, t
+        self.register_buffer("tok_scale", self.feat_scale[idx].clone())
+        self.register_buffer("tok_offset", self.feat_offset[idx].clone())
+
+    def _policy_inputs(self) -> int:
+        return N_STAGE + self.emb
+
+    def encode(self, x0: torch.Tensor, P: torch.Tensor) -> torch.Tensor:
+        n = self.horizon
+        s0 = x0[:, None, 0:1]
+        p = P[:, :n]
+        t = torch.arange(n, dtype=P.dtype, device=P.device)[None, :, None].expand(P.shape[0], n, 1) * self.t_d
+        dch = torch.clamp(p[:, :, 5:6] - s0, D_CHANGE_MIN, D_CHANGE_MAX)
+        tok = torch.cat([p[:, :, 0:1] - s0, p[:, :, 1:5], dch, t], dim=2) * self.tok_scale + self.tok_offset
+        return self.encoder(self.embed(tok) + self.pos)
+
+
+class BC(_Base):
+    """Behavioural cloning: an MLP from (x0, P) to u0 (B,).
+
+    Input: ego [v, a, j]; per stage k = 0..N the lead [s_lead_k - s_0, v_lead_k, a_lead_k]; the
+    speed limit [v_max_1, v_max_2, clip(s_change - s_0)], all min-max normalised.
+    """
+
+    def __init__(self, cfg: OcpConfig, width: int = 256, depth: int = 3) -> None:
+        super().__init__(cfg)
+        self.width, self.depth = width, depth
+        self.net = mlp(3 + 3 * (cfg.horizon + 1) + 3, width, depth)
+        sc, off = self.feat_scale, self.feat_offset
+        self.register_buffer("ego_scale", sc[0:3].clone())
+        self.register_buffer("ego_offset", off[0:3].clone())
+        self.register_buffer("lead_scale", sc[3:6].clone())
+        self.register_buffer("lead_offset", off[3:6].clone())
+        self.register_buffer("lim_scale", sc[6:9].clone())
+        self.register_buffer("lim_offset", off[6:9].clone())
+
+    def features(self, x0: torch.Tensor, P: torch.Tensor) -> torch.Tensor:
+        s0 = x0[:, None, 0:1]
+        lead = torch.cat([P[:, :, 0:1] - s0, P[:, :, 1:3]], dim=2) * self.lead_scale + self.lead_offset
+        lim = torch.cat([P[:, 0, 3:5], torch.clamp(P[:, 0, 5:6] - x0[:, 0:1], D_CHANGE_MIN, D_CHANGE_MAX)], dim=1)
+        ego = x0[:, 1:4] * self.ego_scale + self.ego_offset
+        return torch.cat([ego, lead.flatten(1), lim * self.lim_scale + self.lim_offset], dim=1)
+
+    def forward(self, x0: torch.Tensor, P: torch.Tensor) -> torch.Tensor:
+        """First control u0 (B,) [m/s^4]."""
+        return self.net(self.features(x0, P))[:, 0] * self.u_scale
+
+
+def build_model(cls_name: str, cfg: OcpConfig, args: dict[str, Any]) -> nn.Module:
+    """Instantiate a model class by name (as stored in checkpoints)."""
+    classes = {"PlanNetX": PlanNetX, "PlanNetXEnc": PlanNetXEnc, "BC": BC}
+    if cls_name not in classes:
+        raise ValueError(f"model class must be one of {MODEL_CLASSES}, got {cls_name!r}")
+    return classes[cls_name](cfg, **args)
+
+
+def model_args(model: nn.Module) -> dict[str, Any]:
+    """Constructor arguments (besides cfg) of a model."""
+    if isinstance(model, PlanNetXEnc):
+        return {"width": model.width, "depth": model.depth, "emb": model.emb, "heads": model.heads,
+                "layers": model.layers, "ff": model.ff}
+    return {"width": model.width, "depth": model.depth}
+
+
+def bc_rollout(model: BC, x0: torch.Tensor, P: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The BC plan: BC applied in receding fashion along its own roll-out.
+
+    At stage k the BC network sees x_k as its initial state and the remaining parameters
+    P[k], ..., P[N] padded with P[N] (as if the MPC were asked again at stage k with an unchanged
+    prediction). Returns X (B, N+1, 4), U (B, N). BC's trained quantity is only u_0 = U[:, 0].
+    """
+    n = model.horizon
+    x = x0
+    xs, us = [x0], []
+    base = torch.arange(n + 1, device=P.device)
+    for k in range(n):
+        idx = torch.clamp(base + k, max=n)
+        u = model(x, P[:, idx])
+        x = x @ model.a_d.T + u[:, None] * model.b_d
+        xs.append(x)
+        us.append(u)
+    return torch.stack(xs, dim=1), torch.stack(us, dim=1)
+
+
+def predict(model: nn.Module, x0: torch.Tensor, P: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Full plan X (B, N+1, 4), U (B, N) of any model (BC via :func:`bc_rollout`)."""
+    if isinstance(model, BC):
+        return bc_rollout(model, x0, P)
+    return model(x0, P)

@@ -1,0 +1,255 @@
+"""Training of the learned planners: seeded, resumable, validated every epoch, best checkpoint kept.
+
+Run folder layout (``TrainConfig.out``)::
+
+    last.pt          full training state (model, optimiser, scheduler, epoch, RNG, best metric)
+    best.pt / .json  the self-describing checkpoint (see checkpoint.py) of the best validation epoch
+    metrics.jsonl    one JSON line per epoch (losses, validation metrics, wall time)
+    train_config.json
+
+Losses (B = batch, N = horizon, gamma = 0.98, W = I, SI units):
+  plannetx, plannetx_enc: L^x = mean_B 1/N sum_{k=1}^{N} gamma^k ||x_hat_k - x*_k||^2
+  plannetx_lu:            L^u = mean_B 1/N sum_{k=0}^{N-1} gamma^k (u_hat_k - u*_k)^2 (u_hat from the roll-out)
+  bc:                     (u_hat_0 - u*_0)^2
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import math
+import random
+import time
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+import numpy as np
+import torch
+import yaml
+
+from ..config import OcpConfig
+from . import dataset as ds
+from .checkpoint import BACKENDS, make_payload, save_checkpoint
+from .evaluate import evaluate_model
+from .models import BC, PlanNetX, PlanNetXEnc
+
+log = logging.getLogger(__name__)
+
+_CLASS = {"plannetx": "PlanNetX", "plannetx_enc": "PlanNetXEnc", "plannetx_lu": "PlanNetX", "bc": "BC"}
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """One training run. Paths are folders made by ``plannetx-ros dataset`` (one split each).
+
+    model: backend name; width/depth: policy MLP; emb/heads/layers: encoder (plannetx_enc);
+    lr: Adam learning rate, cosine-annealed to lr * lr_final_factor over ``epochs``;
+    batch_size; epochs; seed; max_train/max_val: use at most that many instances (0 = all);
+    gamma: loss discount; threads: torch threads; time_budget_s: stop after this wall time (0 = none).
+    """
+
+    model: str = "plannetx"
+    train_data: str = "data/expert/train"
+    val_data: str = "data/expert/val"
+    test_data: str = ""
+    out: str = "runs/plannetx"
+    width: int = 256
+    depth: int = 3
+    emb: int = 32
+    heads: int = 4
+    layers: int = 3
+    lr: float = 1e-3
+    lr_final_factor: float = 0.01
+    batch_size: int = 128
+    epochs: int = 60
+    seed: int = 0
+    max_train: int = 0
+    max_val: int = 0
+    gamma: float = 0.98
+    threads: int = 1
+    time_budget_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.model not in BACKENDS:
+            raise ValueError(f"TrainConfig.model must be one of {BACKENDS}, got {self.model!r}")
+        for name in ("width", "depth", "emb", "heads", "layers", "batch_size", "epochs", "threads"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"TrainConfig.{name} must be an int >= 1, got {v!r}")
+        for name in ("max_train", "max_val", "seed"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"TrainConfig.{name} must be an int >= 0, got {v!r}")
+        if not (isinstance(self.lr, (int, float)) and 0 < self.lr < 1):
+            raise ValueError(f"TrainConfig.lr must be in (0, 1), got {self.lr!r}")
+        if not 0 < self.lr_final_factor <= 1:
+            raise ValueError(f"TrainConfig.lr_final_factor must be in (0, 1], got {self.lr_final_factor!r}")
+        if not 0 < self.gamma <= 1:
+            raise ValueError(f"TrainConfig.gamma must be in (0, 1], got {self.gamma!r}")
+        if self.emb % self.heads:
+            raise ValueError(f"TrainConfig.emb ({self.emb}) must be divisible by TrainConfig.heads ({self.heads})")
+        if self.time_budget_s < 0:
+            raise ValueError(f"TrainConfig.time_budget_s must be >= 0, got {self.time_budget_s}")
+
+    @classmethod
+    def from_yaml(cls, path: str | Path, **overrides: Any) -> "TrainConfig":
+        """Read a flat YAML mapping (or ``train:`` section); ``overrides`` (not None) win."""
+        with open(path, encoding="utf-8") as fh:
+            data = yaml.safe_load(fh) or {}
+        if "train" in data and isinstance(data["train"], dict):
+            data = data["train"]
+        data.update({k: v for k, v in overrides.items() if v is not None})
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"TrainConfig: unknown field(s) {unknown}; valid fields: {sorted(names)}")
+        return cls(**data)
+
+
+def build_for(tcfg: TrainConfig, cfg: OcpConfig) -> torch.nn.Module:
+    """The (untrained) model of a training config."""
+    if tcfg.model == "bc":
+        return BC(cfg, width=tcfg.width, depth=tcfg.depth)
+    if tcfg.model == "plannetx_enc":
+        return PlanNetXEnc(cfg, width=tcfg.width, depth=tcfg.depth, emb=tcfg.emb, heads=tcfg.heads,
+                           layers=tcfg.layers)
+    return PlanNetX(cfg, width=tcfg.width, depth=tcfg.depth)
+
+
+def loss_fn(backend: str, model: torch.nn.Module, x0: torch.Tensor, P: torch.Tensor, X: torch.Tensor,
+            U: torch.Tensor, gamma: float) -> torch.Tensor:
+    """The training loss of ``backend`` on one batch (see module docstring)."""
+    if backend == "bc":
+        return (model(x0, P) - U[:, 0]).pow(2).mean()
+    Xh, Uh = model(x0, P)
+    n = U.shape[1]
+    if backend == "plannetx_lu":
+        w = gamma ** torch.arange(n, dtype=U.dtype)
+        return ((Uh - U).pow(2) * w).sum(1).mean() / n
+    w = gamma ** torch.arange(1, n + 1, dtype=X.dtype)
+    return ((Xh[:, 1:] - X[:, 1:]).pow(2).sum(2) * w).sum(1).mean() / n
+
+
+def _tensors(data: ds.ExpertData) -> tuple[torch.Tensor, ...]:
+    f = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
+    return f(data.x0), f(data.P), f(data.X), f(data.U)
+
+
+def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
+          train_data: Optional[ds.ExpertData] = None, val_data: Optional[ds.ExpertData] = None,
+          test_data: Optional[ds.ExpertData] = None,
+          on_epoch: Optional[Callable[[dict], None]] = None) -> dict[str, Any]:
+    """Train (or resume) the run in ``tcfg.out``; returns the final summary (best metrics, paths).
+
+    Data come from the config's folders unless given. The OcpConfig defaults to the training
+    data's; data of another OcpConfig than ``cfg`` are refused (ValueError).
+    """
+    torch.set_num_threads(tcfg.threads)
+    out = Path(tcfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if train_data is None:
+        train_data = ds.load(tcfg.train_data, cfg, limit=tcfg.max_train or None)
+    if val_data is None:
+        val_data = ds.load(tcfg.val_data, cfg, limit=tcfg.max_val or None)
+    if test_data is None and tcfg.test_data:
+        test_data = ds.load(tcfg.test_data, cfg)
+    if cfg is None:
+        cfg = OcpConfig.from_dict(json.load(open(Path(tcfg.train_data) / "manifest.json"))["ocp_config"])
+    for name, d in (("train", train_data), ("val", val_data), ("test", test_data)):
+        if d is not None and d.ocp_config_hash != cfg.config_hash():
+            raise ValueError(f"{name} data made for OcpConfig hash {d.ocp_config_hash}, not {cfg.config_hash()}")
+    with open(out / "train_config.json", "w", encoding="utf-8") as fh:
+        json.dump(dataclasses.asdict(tcfg), fh, indent=1)
+
+    torch.manual_seed(tcfg.seed)
+    random.seed(tcfg.seed)
+    np.random.seed(tcfg.seed)
+    model = build_for(tcfg, cfg)
+    opt = torch.optim.Adam(model.parameters(), lr=tcfg.lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=tcfg.epochs, eta_min=tcfg.lr * tcfg.lr_final_factor)
+    gen = torch.Generator().manual_seed(tcfg.seed)
+    start_epoch, best, best_epoch = 0, math.inf, -1
+    last = out / "last.pt"
+    if last.exists():
+        state = torch.load(last, map_location="cpu", weights_only=False)
+        if state["train_config"] != dataclasses.asdict(tcfg) or state["ocp_config_hash"] != cfg.config_hash():
+            raise ValueError(f"{out}: existing run has another training config or OcpConfig; "
+                             "use a new --out folder to start a different run")
+        model.load_state_dict(state["model"])
+        opt.load_state_dict(state["opt"])
+        sched.load_state_dict(state["sched"])
+        gen.set_state(state["gen"])
+        torch.set_rng_state(state["torch_rng"])
+        start_epoch, best, best_epoch = state["epoch"], state["best"], state["best_epoch"]
+        log.info("resuming %s at epoch %d (best val %.4g at epoch %d)", out, start_epoch, best, best_epoch)
+
+    x0, P, X, U = _tensors(train_data)
+    vx0, vP, vX, vU = _tensors(val_data)
+    identity = {"train": train_data.identity, "val": val_data.identity,
+                "test": test_data.identity if test_data is not None else None}
+    n = x0.shape[0]
+    t_start = time.perf_counter()
+    wall_before = 0.0
+    if (out / "metrics.jsonl").exists() and start_epoch > 0:
+        lines = [json.loads(line) for line in open(out / "metrics.jsonl", encoding="utf-8") if line.strip()]
+        lines = [r for r in lines if r["epoch"] <= start_epoch]
+        wall_before = lines[-1]["wall_s"] if lines else 0.0
+        with open(out / "metrics.jsonl", "w", encoding="utf-8") as fh:
+            fh.writelines(json.dumps(r) + "\n" for r in lines)
+    summary: dict[str, Any] = {}
+    for epoch in range(start_epoch, tcfg.epochs):
+        model.train()
+        perm = torch.randperm(n, generator=gen)
+        tot, cnt = 0.0, 0
+        for i in range(0, n, tcfg.batch_size):
+            idx = perm[i:i + tcfg.batch_size]
+            loss = loss_fn(tcfg.model, model, x0[idx], P[idx], X[idx], U[idx], tcfg.gamma)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            tot += float(loss.detach()) * len(idx)
+            cnt += len(idx)
+        sched.step()
+        model.eval()
+        with torch.inference_mode():
+            val_loss = float(sum(loss_fn(tcfg.model, model, vx0[i:i + 2048], vP[i:i + 2048], vX[i:i + 2048],
+                                         vU[i:i + 2048], tcfg.gamma) * len(vx0[i:i + 2048])
+                                 for i in range(0, len(vx0), 2048)) / len(vx0))
+        vm = evaluate_model(model, val_data)
+        wall = wall_before + time.perf_counter() - t_start
+        rec = {"epoch": epoch + 1, "train_loss": tot / cnt, "val_loss": val_loss, "lr": opt.param_groups[0]["lr"],
+               "val_traj_mse": vm["traj_mse"], "val_policy_mse": vm["policy_mse"], "wall_s": wall}
+        improved = val_loss < best
+        if improved:
+            best, best_epoch = val_loss, epoch + 1
+            payload = make_payload(model, tcfg.model, cfg, dataset=identity, train_config=dataclasses.asdict(tcfg),
+                                   metrics={"val": vm, "val_loss": val_loss, "epoch": epoch + 1,
+                                            "train_wall_s": wall, "n_train": n})
+            save_checkpoint(out / "best.pt", payload)
+        rec["best_epoch"] = best_epoch
+        with open(out / "metrics.jsonl", "a", encoding="utf-8") as fh:
+            fh.write(json.dumps(rec) + "\n")
+        tmp = out / "last.pt.tmp"
+        torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
+                    "gen": gen.get_state(), "torch_rng": torch.get_rng_state(), "epoch": epoch + 1, "best": best,
+                    "best_epoch": best_epoch, "train_config": dataclasses.asdict(tcfg),
+                    "ocp_config_hash": cfg.config_hash()}, tmp)
+        tmp.replace(last)
+        log.info("epoch %d/%d train %.4g val %.4g traj_mse %.4g policy_mse %.4g%s (%.0f s)", epoch + 1, tcfg.epochs,
+                 rec["train_loss"], val_loss, vm["traj_mse"], vm["policy_mse"], " *" if improved else "", wall)
+        if on_epoch is not None:
+            on_epoch(rec)
+        if tcfg.time_budget_s and wall >= tcfg.time_budget_s:
+            log.info("time budget %.0f s reached after epoch %d", tcfg.time_budget_s, epoch + 1)
+            break
+    summary.update({"best_val_loss": best, "best_epoch": best_epoch, "out": str(out), "best": str(out / "best.pt")})
+    if test_data is not None and (out / "best.pt").exists():
+        from .checkpoint import load_checkpoint, read_checkpoint
+
+        bmodel, payload = load_checkpoint(out / "best.pt", cfg)
+        tm = evaluate_model(bmodel, test_data)
+        payload = read_checkpoint(out / "best.pt")
+        payload["metrics"]["test"] = tm
+        save_checkpoint(out / "best.pt", payload)
+        summary["test"] = tm
+    return summary
