@@ -58,7 +58,7 @@ class ConvexResult:
 class ConvexOcp:
     """Builds everything that does not change between solves once (matrices, weights, buffers)."""
 
-    def __init__(self, cfg: OcpConfig, engine: str = "ipm", exact_penalty: float = 1e5,
+    def __init__(self, cfg: OcpConfig, engine: str = "ipm", exact_penalty: float = 1e6,
                  tol: float = 1e-8, max_iter: int = 200, mu0: float = 1.0, lam_dist0: float = 0.0) -> None:
         if engine not in ("ipm", "casadi"):
             raise ValueError(f"engine must be one of 'ipm', 'casadi', got {engine!r}")

@@ -55,7 +55,7 @@ class MpcPlanner:
     """
 
     def __init__(self, cfg: OcpConfig, engine: str = "ipm", warm_start: bool = True, mode: str = "global",
-                 exact_penalty: float = 1e5, tol: float = 1e-8, max_iter: int = 200,
+                 exact_penalty: float = 1e6, tol: float = 1e-8, max_iter: int = 200,
                  bnb_rel_tol: float = 1e-9, local_steps: int = 2, name: str = "mpc") -> None:
         if mode not in ("global", "local"):
             raise ValueError(f"mode must be one of 'global', 'local', got {mode!r}")
@@ -221,7 +221,7 @@ class MpcPlanner:
         best: Optional[ConvexResult] = None
         k_best = -1
         best_obj = math.inf
-        if self._prev is not None and warm is not None and self._prev[1] > 0:
+        if self.mode == "local" and self._prev is not None and warm is not None and self._prev[1] > 0:
             k_seed = int(min(max(self._prev[1] - 1, 1), n + 1))
             r = solve(k_seed, k_seed, warm)
             if r.ok:
@@ -248,7 +248,7 @@ class MpcPlanner:
         counter = 1
         # IPM warm starts pay off for the same pattern (the seeded K) and for the root relaxation
         # started from the seeded K's solution (feasible for the looser rows); not from parents.
-        parent_warm: dict = {0: best.warm if best is not None else None}
+        parent_warm: dict = {0: warm}
         while heap:
             lb, key, lo, hi = heapq.heappop(heap)
             ws = parent_warm.pop(key, None)
@@ -283,7 +283,7 @@ class MpcPlanner:
                 if a == b and a == k_best:
                     continue  # already solved exactly
                 heapq.heappush(heap, (r.objective, counter, a, b))
-                parent_warm[counter] = None  # IPM warm starts from a parent cost more iterations than a cold start
+                parent_warm[counter] = None  # measured: a parent warm start costs more iterations than a cold start
                 counter += 1
         return best, k_best, n_solves, iters, True
 

@@ -1,0 +1,201 @@
+"""The MPC backend solves real OCPs: optimality against an independent formulation, warm start,
+properties over random inputs, bad input, unavoidable collisions and solver failures."""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+import scipy.linalg
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from plannetx_ros.core import dynamics
+from plannetx_ros.core.config import OcpConfig
+from plannetx_ros.core.planners import available_planners, make_planner
+from plannetx_ros.core.prediction import predict_lead
+from plannetx_ros.core.sampling import next_step_problem, sample_problem
+from plannetx_ros.core.types import PlanningProblem
+
+CFG = OcpConfig()
+
+
+@pytest.fixture(scope="module")
+def mpc():
+    return make_planner("mpc", CFG, warm_start=False)
+
+
+def reference_global(cfg: OcpConfig, p: PlanningProblem):
+    """Independent formulation: Opti + IPOPT, hard boxes, the speed limit by enumerating the
+    crossing stage K with *both* position rows (s < s_change before K, s >= s_change from K)."""
+    n = cfg.horizon
+    a_c = np.zeros((5, 5))
+    for i in range(4):
+        a_c[i, i + 1] = 1.0
+    e = scipy.linalg.expm(a_c * cfg.t_d)
+    A, B = e[:4, :4], e[:4, 4]
+    sl = p.speed_limit
+    ks = range(1, n + 2) if sl.has_change and p.x0[0] < sl.s_change else [None]
+    best = (math.inf, None)
+    for K in ks:
+        o = ca.Opti()
+        X, U = o.variable(4, n + 1), o.variable(n)
+        Z, ZA = o.variable(n), o.variable()
+        o.subject_to(X[:, 0] == p.x0)
+        J = 0
+        for k in range(n + 1):
+            g = cfg.gamma ** k
+            J += g * (cfg.w_a * X[2, k] ** 2 + cfg.w_j * X[3, k] ** 2 - cfg.w_s * X[0, k])
+            if k < n:
+                J += g * cfg.w_u * U[k] ** 2
+                o.subject_to(X[:, k + 1] == ca.mtimes(ca.DM(A), X[:, k]) + ca.DM(B) * U[k])
+        for k in range(1, n + 1):
+            s, v, a, j = X[0, k], X[1, k], X[2, k], X[3, k]
+            o.subject_to(o.bounded(cfg.v_min, v, cfg.v_max))
+            o.subject_to(o.bounded(cfg.a_min, a, cfg.a_max))
+            o.subject_to(o.bounded(cfg.j_min, j, cfg.j_max))
+            if K is None:
+                vlim = sl.v_max_2 if (sl.has_change and p.x0[0] >= sl.s_change) else sl.v_max_1
+                o.subject_to(v <= vlim)
+            elif k < K:
+                o.subject_to(v <= sl.v_max_1)
+                o.subject_to(s <= sl.s_change)
+            else:
+                o.subject_to(v <= sl.v_max_2)
+                o.subject_to(s >= sl.s_change)
+            if p.lead is not None:
+                sl_k, vl_k = p.lead[k, 0], p.lead[k, 1]
+                safe = (v ** 2 - vl_k ** 2) / (2 * cfg.a_brake) + v * cfg.t_brake
+                o.subject_to(safe - (sl_k - s) <= Z[k - 1])
+                o.subject_to(cfg.d_min - (sl_k - s) <= Z[k - 1])
+            J += cfg.w_slack_dist * Z[k - 1] ** 2
+        o.subject_to(Z >= 0)
+        o.subject_to(o.bounded(-ZA, X[2, n], ZA))
+        J += cfg.w_slack_a_terminal * ZA ** 2
+        o.minimize(J)
+        o.solver("ipopt", {"print_time": 0}, {"print_level": 0, "tol": 1e-11, "constr_viol_tol": 1e-11,
+                                              "sb": "yes", "max_iter": 3000})
+        try:
+            sol = o.solve()
+        except RuntimeError:
+            continue  # this crossing stage is infeasible
+        if sol.value(J) < best[0]:
+            best = (sol.value(J), np.array(sol.value(X)).T)
+    return best
+
+
+def _hard_feasible_instances(n_change: int, n_plain: int, seed: int):
+    rng = np.random.default_rng(seed)
+    planner = make_planner("mpc", CFG, warm_start=False)
+    out = {True: [], False: []}
+    while len(out[True]) < n_change or len(out[False]) < n_plain:
+        p, info = sample_problem(rng, CFG, p_change=0.6)
+        plan = planner.plan(p)
+        if plan.status.success and plan.status.max_violation < 1e-7 and plan.status.max_slack < 1e-3:
+            bucket = out[info.has_change]
+            if len(bucket) < (n_change if info.has_change else n_plain):
+                bucket.append(p)
+    return out[True] + out[False]
+
+
+@pytest.mark.parametrize("p", _hard_feasible_instances(6, 3, seed=7))
+def test_mpc_matches_independent_global_optimum(mpc, p):
+    plan = mpc.plan(p)
+    ref_obj, ref_x = reference_global(CFG, p)
+    assert plan.status.globally_optimal and plan.status.success
+    assert abs(plan.status.objective - ref_obj) <= 1e-6 * max(1.0, abs(ref_obj))
+    np.testing.assert_allclose(plan.states, ref_x, atol=1e-4, rtol=0)
+
+
+def test_speed_limit_drop_is_respected_at_the_position(mpc):
+    p = PlanningProblem(x0=np.array([0.0, 30.0, 0.0, 0.0]), lead=None, speed_limit=(33.0, 20.0, 80.0))
+    plan = mpc.plan(p)
+    s, v = plan.states[1:, 0], plan.states[1:, 1]
+    assert np.all(v[s >= 80.0 + 1e-6] <= 20.0 + 1e-6)
+    assert plan.states[-1, 0] > 80.0          # it does pass the sign
+    assert abs(plan.states[-1, 2]) < 0.05     # a_N -> 0
+
+
+def test_warm_start_same_optimum_fewer_iterations():
+    rng = np.random.default_rng(11)
+    warm_pl = make_planner("mpc", CFG)
+    cold_pl = make_planner("mpc", CFG, warm_start=False)
+    it_w = it_c = n = 0
+    while n < 12:
+        p, _ = sample_problem(rng, CFG)
+        warm_pl.reset()
+        first = warm_pl.plan(p)
+        if first.status.max_slack > 1e-3:
+            continue
+        n += 1
+        q = next_step_problem(p, first.states, CFG.t_d)
+        w, c = warm_pl.plan(q), cold_pl.plan(q)
+        np.testing.assert_allclose(w.states, c.states, atol=1e-4)
+        assert abs(w.status.objective - c.status.objective) <= 1e-6 * max(1.0, abs(c.status.objective))
+        it_w += w.status.iterations
+        it_c += c.status.iterations
+    assert it_w < it_c
+
+
+valid_state = st.tuples(st.floats(-100, 100), st.floats(0, 45), st.floats(-8, 5), st.floats(-10, 10))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(x0=valid_state, gap=st.floats(-5, 200), vl=st.floats(0, 45), al=st.floats(-6, 4),
+       v1=st.floats(1, 45), v2=st.floats(1, 45), sc=st.floats(-50, 250), has_lead=st.booleans())
+def test_properties_over_random_valid_inputs(mpc, x0, gap, vl, al, v1, v2, sc, has_lead):
+    x0 = np.array(x0)
+    lead = predict_lead(x0[0] + gap, vl, al, CFG.horizon, CFG.t_d, CFG.t_acc) if has_lead else None
+    plan = mpc.plan(PlanningProblem(x0=x0, lead=lead, speed_limit=(v1, v2, sc)))
+    assert np.all(np.isfinite(plan.states)) and np.all(np.isfinite(plan.controls))
+    np.testing.assert_array_equal(plan.states[0], x0)
+    np.testing.assert_allclose(dynamics.rollout(x0, plan.controls, CFG.t_d), plan.states, rtol=1e-9, atol=1e-7)
+    st_ = plan.status
+    if not st_.fallback_used:
+        v, a, j = plan.states[1:, 1], plan.states[1:, 2], plan.states[1:, 3]
+        box = max((v - CFG.v_max).max(), (CFG.v_min - v).max(), (a - CFG.a_max).max(), (CFG.a_min - a).max(),
+                  (j - CFG.j_max).max(), (CFG.j_min - j).max(), 0.0)
+        assert box <= st_.max_violation + 1e-6           # the status tells the truth
+        if st_.success:
+            assert box <= 1e-4 and st_.max_slack <= 1e-3
+    else:
+        assert not st_.success and "braking" in st_.message
+
+
+def test_wrong_lead_length_names_the_field(mpc):
+    p = PlanningProblem(x0=np.array([0.0, 10.0, 0.0, 0.0]), lead=predict_lead(30, 10, 0, 20, 0.2, 1.0))
+    with pytest.raises(ValueError, match="lead"):
+        mpc.plan(p)
+
+
+def test_unavoidable_collision_gives_least_violating_plan(mpc):
+    lead = predict_lead(3.0, 0.0, 0.0, CFG.horizon, CFG.t_d, CFG.t_acc)   # stopped car 3 m ahead
+    plan = mpc.plan(PlanningProblem(x0=np.array([0.0, 25.0, 0.0, 0.0]), lead=lead, speed_limit=(30, 30, math.inf)))
+    assert not plan.status.success and not plan.status.fallback_used
+    assert plan.status.max_slack > 1.0 and "safety distance" in plan.status.message
+    assert np.all(np.isfinite(plan.states))
+    assert plan.states[3, 2] < -3.0          # it brakes as hard as the jerk bound allows
+
+
+def test_solver_failure_returns_safe_braking_plan():
+    broken = make_planner("mpc", CFG, max_iter=1, warm_start=False)
+    lead = predict_lead(60.0, 15.0, 0.0, CFG.horizon, CFG.t_d, CFG.t_acc)
+    plan = broken.plan(PlanningProblem(x0=np.array([0.0, 25.0, 0.5, 0.0]), lead=lead))
+    assert plan.status.fallback_used and not plan.status.success
+    assert "iteration limit" in plan.status.message
+    assert plan.states[-1, 1] < 25.0 and np.all(plan.states[:, 1] > -0.05)
+    assert np.all(np.isfinite(plan.states))
+
+
+def test_casadi_engine_agrees_with_ipm(mpc):
+    ref = make_planner("mpc_casadi", CFG, warm_start=False)
+    for p in _hard_feasible_instances(1, 1, seed=3):
+        a, b = mpc.plan(p), ref.plan(p)
+        np.testing.assert_allclose(a.states, b.states, atol=1e-4)
+
+
+def test_registry_lists_and_rejects():
+    assert "mpc" in available_planners()
+    with pytest.raises(ValueError, match="valid planners"):
+        make_planner("nope", CFG)
