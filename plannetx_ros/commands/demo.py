@@ -1,7 +1,8 @@
 """`plannetx-ros demo --plain`: the MPC in closed loop on a built-in scenario, in plain Python.
 
-Scenario: a lead car 40 m ahead at 25 m/s brakes at 3 m/s^2 from t = 2 s to t = 5 s, then holds
-its speed; the speed limit drops from 30 to 20 m/s at s = 300 m. The ego applies the first control
+Scenario: a lead car 40 m ahead at 25 m/s brakes at 3 m/s^2 from t = 2 s to t = 5 s, holds 16 m/s,
+then from t = 8 s accelerates away to 30 m/s; the speed limit drops from 30 to 20 m/s at s = 380 m,
+so the ego first brakes for the lead, then follows it and finally slows for the lower limit. The ego applies the first control
 of each plan for one step t_d with the exact dynamics. Prints a per-step table and a summary.
 """
 from __future__ import annotations
@@ -14,22 +15,24 @@ import numpy as np
 def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plain", action="store_true", help="plain-Python closed loop (no ROS nodes)")
     p.add_argument("--planner", default="mpc", help="planner backend (default mpc)")
-    p.add_argument("--duration", type=float, default=16.0, help="simulated seconds (default 16)")
+    p.add_argument("--duration", type=float, default=22.0, help="simulated seconds (default 22)")
     p.add_argument("--every", type=int, default=5, help="print every n-th step (default 5)")
     p.set_defaults(func=run)
 
 
 def lead_state(t: float) -> tuple[float, float, float]:
-    """Lead rear [s, v, a] at time t of the built-in scenario (exact piecewise integration)."""
-    s0, v0, t_b0, t_b1, a_b = 40.0, 25.0, 2.0, 5.0, -3.0
-    if t <= t_b0:
-        return s0 + v0 * t, v0, 0.0
-    s_b0 = s0 + v0 * t_b0
-    tb = min(t, t_b1) - t_b0
-    s, v = s_b0 + v0 * tb + 0.5 * a_b * tb * tb, v0 + a_b * tb
-    if t <= t_b1:
-        return s, v, a_b
-    return s + v * (t - t_b1), v, 0.0
+    """Lead rear [s, v, a] at time t of the built-in scenario (exact piecewise-constant acceleration)."""
+    # (start time, acceleration) phases: cruise, brake 2-5 s, hold, accelerate from 8 s to 30 m/s
+    phases = [(0.0, 0.0), (2.0, -3.0), (5.0, 0.0), (8.0, 1.5), (17.333333333333332, 0.0)]
+    s, v = 40.0, 25.0
+    for (t0, acc), (t1, _) in zip(phases, phases[1:] + [(float("inf"), 0.0)]):
+        if t <= t0:
+            break
+        dt = min(t, t1) - t0
+        s, v = s + v * dt + 0.5 * acc * dt * dt, v + acc * dt
+        if t <= t1:
+            return s, v, acc
+    return s, v, 0.0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -54,11 +57,11 @@ def run_plain(args: argparse.Namespace) -> int:
         raise ValueError("--duration must be > 0 and --every >= 1")
     cfg = OcpConfig()
     planner = make_planner(args.planner, cfg)
-    limit = (30.0, 20.0, 300.0)
+    limit = (30.0, 20.0, 380.0)
     x = np.array([0.0, 25.0, 0.0, 0.0])
     steps = int(round(args.duration / cfg.t_d))
     rows = []
-    print(f"closed loop: planner {args.planner}, t_d {cfg.t_d} s, N {cfg.horizon}; lead brakes 2-5 s, "
+    print(f"closed loop: planner {args.planner}, t_d {cfg.t_d} s, N {cfg.horizon}; lead brakes 2-5 s and leaves from 8 s, "
           f"limit {limit[0]:.0f} -> {limit[1]:.0f} m/s at s = {limit[2]:.0f} m")
     print(f"{'t s':>5} {'s m':>7} {'v m/s':>6} {'a':>6} {'j':>6} {'gap m':>6} {'v_lead':>6} {'limit':>5} "
           f"{'ms':>6} {'solves':>6}  status")
