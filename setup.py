@@ -25,6 +25,9 @@ setup(
     entry_points={
         "console_scripts": [
             "plannetx-ros = plannetx_ros.cli:main",
+            "scenario_player = plannetx_ros.nodes.scenario_player:main",
+            "planner = plannetx_ros.nodes.planner:main",
+            "mcap_logger = plannetx_ros.nodes.mcap_logger:main",
         ],
     },
 )

@@ -1,0 +1,82 @@
+"""``diagnostic_msgs/DiagnosticArray`` for planner, player and logger status.
+
+One ``DiagnosticStatus`` per array; its ``values`` are ``KeyValue`` pairs (strings). The planner's
+keys: planner, backend, success, solver_status, solve_time_s, iterations, fallback_used, message,
+objective, max_slack, lead_input, lead_age_s, speed_limit_input, speed_limit_age_s, invalid_inputs,
+last_invalid, plans, switches, last_switch, event (see README "Integrator's guide").
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping, Optional
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from std_msgs.msg import Header
+
+from plannetx_ros.core.types import PlanStatus
+
+from .stamps import ns_to_time, time_to_ns
+
+PLANNER_STATUS_NAME = "plannetx/planner"
+PLAYER_STATUS_NAME = "plannetx/scenario_player"
+LOGGER_STATUS_NAME = "plannetx/mcap_logger"
+
+OK, WARN, ERROR = 0, 1, 2
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else str(value)
+    return str(value)
+
+
+def diagnostic_msg(name: str, stamp_ns: int, level: int, message: str, values: Mapping[str, Any],
+                   hardware_id: str = "plannetx") -> DiagnosticArray:
+    """A DiagnosticArray with one status ``name`` at ``stamp_ns``; values are formatted as strings."""
+    if level not in (OK, WARN, ERROR, 3):
+        raise ValueError(f"level must be 0 (OK), 1 (WARN), 2 (ERROR) or 3 (STALE), got {level}")
+    st = DiagnosticStatus(level=bytes([level]), name=name, message=str(message), hardware_id=hardware_id,
+                          values=[KeyValue(key=str(k), value=_fmt(v)) for k, v in values.items()])
+    return DiagnosticArray(header=Header(stamp=ns_to_time(stamp_ns)), status=[st])
+
+
+def status_to_msg(status: PlanStatus, stamp_ns: int, backend: str,
+                  extra: Optional[Mapping[str, Any]] = None) -> DiagnosticArray:
+    """The planner's status for one plan (stamp = the ego_state stamp it answers)."""
+    values: dict[str, Any] = {
+        "planner": status.planner, "backend": backend, "success": bool(status.success),
+        "solver_status": status.solver_status, "solve_time_s": float(status.solve_time_s),
+        "iterations": int(status.iterations), "fallback_used": bool(status.fallback_used),
+        "message": status.message, "objective": float(status.objective), "max_slack": float(status.max_slack),
+    }
+    values.update(extra or {})
+    level = OK if status.success and not status.fallback_used else WARN
+    if status.fallback_used:
+        level = ERROR
+    return diagnostic_msg(PLANNER_STATUS_NAME, stamp_ns, level, status.message or status.solver_status, values)
+
+
+def msg_to_diagnostics(msg: Any) -> list[tuple[str, int, str, dict[str, str]]]:
+    """DiagnosticArray -> [(name, level, message, {key: value})] (works on rclpy and rosbags messages)."""
+    try:
+        out = []
+        for st in msg.status:
+            level = st.level
+            level = level[0] if isinstance(level, (bytes, bytearray)) else int(level)
+            out.append((str(st.name), int(level), str(st.message), {str(kv.key): str(kv.value) for kv in st.values}))
+        return out
+    except (AttributeError, TypeError, IndexError):
+        raise ValueError(f"status: not a diagnostic_msgs/DiagnosticArray ({type(msg).__name__})") from None
+
+
+def msg_to_status(msg: Any, name: str = PLANNER_STATUS_NAME) -> tuple[dict[str, str], int]:
+    """The ``name`` status of a DiagnosticArray as ({key: value}, header stamp ns); ValueError if absent."""
+    for st_name, level, message, values in msg_to_diagnostics(msg):
+        if st_name == name:
+            values = dict(values)
+            values.setdefault("level", str(level))
+            values.setdefault("status_message", message)
+            return values, time_to_ns(msg.header.stamp)
+    raise ValueError(f"status: no DiagnosticStatus named {name!r}")

@@ -1,0 +1,10 @@
+"""Synthetic closed-loop scenarios (paper section 4): braking lead, speed-limit change up/down, cut-in.
+
+ROS-free. ``make_scenario(kind, seed)`` is deterministic; ``Scenario.name`` is ``"<kind>_<seed>"``.
+Traffic cars are driven by the intelligent driver model (:mod:`.idm`).
+"""
+from .idm import IdmParams, idm_acceleration
+from .synthetic import (SCENARIO_KINDS, Scenario, TrafficCar, builtin_suite, make_scenario, parse_scenario)
+
+__all__ = ["IdmParams", "idm_acceleration", "SCENARIO_KINDS", "Scenario", "TrafficCar", "builtin_suite",
+           "make_scenario", "parse_scenario"]

@@ -1,0 +1,1 @@
+"""Thin rclpy nodes: ``scenario_player``, ``planner``, ``mcap_logger`` (namespace ``/plannetx``)."""

@@ -1,0 +1,102 @@
+"""Helpers shared by the nodes: namespace, topic names, parameter descriptors, the Jazzy main()."""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable, Optional, Sequence
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from plannetx_ros.core.config import OcpConfig
+
+NAMESPACE = "/plannetx"
+EGO_STATE = "scenario/ego_state"
+LEAD_PREDICTION = "scenario/lead_prediction"
+SPEED_LIMIT = "scenario/speed_limit"
+SCENARIO_STATUS = "scenario/status"
+PLAN = "planner/plan"
+CONTROLS = "planner/controls"
+PLANNER_STATUS = "planner/status"
+LOGGER_STATUS = "mcap_logger/status"
+CLOCK = "/clock"
+
+# Interface topics and their types ("pkg/msg/Type"), fully qualified.
+TOPIC_TYPES: dict[str, str] = {
+    f"{NAMESPACE}/{EGO_STATE}": "trajectory_msgs/msg/JointTrajectory",
+    f"{NAMESPACE}/{LEAD_PREDICTION}": "trajectory_msgs/msg/JointTrajectory",
+    f"{NAMESPACE}/{SPEED_LIMIT}": "std_msgs/msg/Float64MultiArray",
+    f"{NAMESPACE}/{PLAN}": "trajectory_msgs/msg/JointTrajectory",
+    f"{NAMESPACE}/{CONTROLS}": "trajectory_msgs/msg/JointTrajectory",
+    f"{NAMESPACE}/{PLANNER_STATUS}": "diagnostic_msgs/msg/DiagnosticArray",
+    f"{NAMESPACE}/{SCENARIO_STATUS}": "diagnostic_msgs/msg/DiagnosticArray",
+    f"{NAMESPACE}/{LOGGER_STATUS}": "diagnostic_msgs/msg/DiagnosticArray",
+    CLOCK: "rosgraph_msgs/msg/Clock",
+}
+
+
+def interface_qos(depth: int = 10) -> QoSProfile:
+    """Reliable, volatile, keep-last(depth): the QoS of every interface topic."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def descriptor(description: str, *, read_only: bool = False, float_range: Optional[tuple[float, float]] = None,
+               int_range: Optional[tuple[int, int]] = None, constraints: str = "") -> ParameterDescriptor:
+    """A ParameterDescriptor with description, optional range and read-only flag."""
+    d = ParameterDescriptor(description=description, read_only=read_only, additional_constraints=constraints)
+    if float_range is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(float_range[0]), to_value=float(float_range[1]), step=0.0)]
+    if int_range is not None:
+        d.integer_range = [IntegerRange(from_value=int(int_range[0]), to_value=int(int_range[1]), step=1)]
+    return d
+
+
+def declare_ocp(node: Node) -> OcpConfig:
+    """Declare read-only ``ocp.<field>`` parameters (defaults: OcpConfig(), i.e. params/ocp.yaml) and build it."""
+    values = {}
+    for f in dataclasses.fields(OcpConfig):
+        default = getattr(OcpConfig(), f.name)
+        p = node.declare_parameter(f"ocp.{f.name}", default,
+                                   descriptor(f"OCP constant {f.name} (SI units, see params/ocp.yaml)", read_only=True))
+        values[f.name] = p.value
+    return OcpConfig(**values)
+
+
+def run_main(make_node: Callable[..., Node], args: Optional[Sequence[str]] = None, threads: int = 1,
+             until: Optional[Callable[[Node], bool]] = None) -> int:
+    """The Jazzy main(): init, build the node, spin (optionally until ``until(node)``), clean shutdown."""
+    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+
+    rclpy.init(args=args)
+    node = None
+    rc = 0
+    try:
+        node = make_node()
+        executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
+        executor.add_node(node)
+        if until is None:
+            executor.spin()
+        else:
+            while rclpy.ok() and not until(node):
+                executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:  # invalid configuration: say why and exit non-zero
+        rclpy.logging.get_logger(getattr(make_node, "__name__", "node")).fatal(f"invalid configuration: {exc}")
+        rc = 2
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return rc
+
+
+def get_params(node: Node, names: Sequence[str]) -> dict[str, Any]:
+    """Current values of the named parameters."""
+    return {n: node.get_parameter(n).value for n in names}
