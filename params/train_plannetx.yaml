@@ -8,6 +8,9 @@ train:
   out: runs/plannetx
   width: 256
   depth: 3
+  # Look-ahead: lead [gap, v] at these later stages are added to the stage input (the paper's
+  # PlanNetX sees only p_k and cannot anticipate a cut-in). Free at inference (parameter-only).
+  lookahead: [1, 2, 3, 4, 6, 8, 10, 13, 16, 20, 25, 30]
   lr: 0.001
   lr_final_factor: 0.01
   batch_size: 128

@@ -87,6 +87,7 @@ def load_checkpoint(path: str | Path, cfg: Optional[OcpConfig] = None) -> tuple[
                          f"{cfg.config_hash()} (differing fields, checkpoint vs requested: {diff}); "
                          "train a model for this OcpConfig")
     model = build_model(payload["model_class"], ck_cfg, payload["model_args"])
-    model.load_state_dict(payload["state_dict"])
+    state = {k: v for k, v in payload["state_dict"].items() if k not in ("a_d", "b_d")}  # early files had them
+    model.load_state_dict(state)
     model.eval()
     return model, payload

@@ -107,7 +107,7 @@ def problem_params(problem: PlanningProblem, cfg: OcpConfig) -> np.ndarray:
     return p
 
 
-NO_LEAD_GAP = 250.0  # m: where an absent lead is placed (beyond any safety distance at v_max)
+NO_LEAD_GAP = 150.0  # m: where an absent lead is placed (the largest sampled gap; beyond the safety distance at v_max)
 
 
 def _solve_shard(args: tuple) -> dict:

@@ -51,13 +51,19 @@ class _Base(nn.Module):
         super().__init__()
         self.horizon = cfg.horizon
         self.t_d = cfg.t_d
-        a_d, b_d = discrete_matrices(cfg.t_d)
         norm = stage_normalizer(cfg)
-        self.register_buffer("a_d", torch.tensor(np.array(a_d), dtype=torch.float32))
-        self.register_buffer("b_d", torch.tensor(np.array(b_d), dtype=torch.float32))
+        self._dyn: dict[torch.dtype, tuple[torch.Tensor, torch.Tensor]] = {}
         self.register_buffer("feat_scale", torch.tensor(norm.scale, dtype=torch.float32))
         self.register_buffer("feat_offset", torch.tensor(norm.offset, dtype=torch.float32))
         self.u_scale = float(control_scale(cfg))
+
+    def dyn(self, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+        """A_d^T (4, 4) and B_d (4,) of the core dynamics in ``dtype`` (cached; not parameters, so a
+        float64 model uses the exact float64 matrices)."""
+        if dtype not in self._dyn:
+            a_d, b_d = discrete_matrices(self.t_d)
+            self._dyn[dtype] = (torch.tensor(np.array(a_d).T, dtype=dtype), torch.tensor(np.array(b_d), dtype=dtype))
+        return self._dyn[dtype]
 
     def stage_features(self, x: torch.Tensor, p: torch.Tensor, k: int) -> torch.Tensor:
         """Normalised stage features (B, N_STAGE) of state x (B, 4) and stage parameters p (B, 6)."""
@@ -69,15 +75,34 @@ class _Base(nn.Module):
 
 
 class PlanNetX(_Base):
-    """pi(x_k, p_k, t_k) -> u_k (an MLP), rolled out from x0 through the exact dynamics."""
+    """pi(x_k, p_k, t_k) -> u_k (an MLP), rolled out from x0 through the exact dynamics.
 
-    def __init__(self, cfg: OcpConfig, width: int = 256, depth: int = 3) -> None:
+    ``lookahead`` (default empty = the paper's stage-wise input): stage offsets m > 0 whose lead
+    parameters [s_lead_{k+m} - s_k, v_lead_{k+m}] (index clamped to N) are appended to the stage
+    features, so the policy can see a cut-in coming. They cost nothing per step at inference:
+    they are parameter-only except for the -s_k shift (see ``compress.FastPlanNetX``).
+    """
+
+    def __init__(self, cfg: OcpConfig, width: int = 256, depth: int = 3,
+                 lookahead: tuple[int, ...] | list[int] = ()) -> None:
         super().__init__(cfg)
         self.width, self.depth = width, depth
+        self.lookahead = tuple(int(m) for m in lookahead)
+        if any(m < 1 or m > cfg.horizon for m in self.lookahead):
+            raise ValueError(f"lookahead offsets must be in [1, horizon={cfg.horizon}], got {self.lookahead}")
+        self.register_buffer("look_scale", self.feat_scale[3:5].repeat(len(self.lookahead)).clone())
+        self.register_buffer("look_offset", self.feat_offset[3:5].repeat(len(self.lookahead)).clone())
         self.policy = mlp(self._policy_inputs(), width, depth)
 
     def _policy_inputs(self) -> int:
-        return N_STAGE
+        return N_STAGE + 2 * len(self.lookahead)
+
+    def lookahead_features(self, x: torch.Tensor, P: torch.Tensor, k: int) -> torch.Tensor:
+        """Normalised look-ahead features (B, 2 * len(lookahead)) at stage k."""
+        idx = [min(k + m, self.horizon) for m in self.lookahead]
+        q = P[:, idx, 0:2]
+        q = torch.stack([q[:, :, 0] - x[:, 0:1], q[:, :, 1]], dim=2).flatten(1)
+        return q * self.look_scale + self.look_offset
 
     def encode(self, x0: torch.Tensor, P: torch.Tensor) -> torch.Tensor | None:
         """Latent z (B, N, n_z) or None (PlanNetX has no encoder)."""
@@ -86,14 +111,17 @@ class PlanNetX(_Base):
     def forward(self, x0: torch.Tensor, P: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Roll-out: X (B, N+1, 4), U (B, N)."""
         z = self.encode(x0, P)
+        a_t, b_d = self.dyn(x0.dtype)
         x = x0
         xs, us = [x0], []
         for k in range(self.horizon):
             f = self.stage_features(x, P[:, k], k)
+            if self.lookahead:
+                f = torch.cat([f, self.lookahead_features(x, P, k)], dim=1)
             if z is not None:
                 f = torch.cat([f, z[:, k]], dim=1)
             u = self.policy(f)[:, 0] * self.u_scale
-            x = x @ self.a_d.T + u[:, None] * self.b_d
+            x = x @ a_t + u[:, None] * b_d
             xs.append(x)
             us.append(u)
         return torch.stack(xs, dim=1), torch.stack(us, dim=1)
@@ -106,9 +134,9 @@ class PlanNetXEnc(PlanNetX):
     N_TOKEN = 7  # s_lead - s0, v_lead, a_lead, v_max_1, v_max_2, clip(s_change - s0), t
 
     def __init__(self, cfg: OcpConfig, width: int = 256, depth: int = 3, emb: int = 32, heads: int = 4,
-                 layers: int = 3, ff: int = 64) -> None:
+                 layers: int = 3, ff: int = 64, lookahead: tuple[int, ...] | list[int] = ()) -> None:
         self.emb, self.heads, self.layers, self.ff = emb, heads, layers, ff
-        super().__init__(cfg, width, depth)
+        super().__init__(cfg, width, depth, lookahead)
         self.embed = nn.Linear(self.N_TOKEN, emb)
         self.pos = nn.Parameter(torch.zeros(cfg.horizon, emb))
         nn.init.normal_(self.pos, std=0.02)
@@ -119,7 +147,7 @@ class PlanNetXEnc(PlanNetX):
         self.register_buffer("tok_offset", self.feat_offset[idx].clone())
 
     def _policy_inputs(self) -> int:
-        return N_STAGE + self.emb
+        return N_STAGE + 2 * len(self.lookahead) + self.emb
 
     def encode(self, x0: torch.Tensor, P: torch.Tensor) -> torch.Tensor:
         n = self.horizon
@@ -174,7 +202,9 @@ def model_args(model: nn.Module) -> dict[str, Any]:
     """Constructor arguments (besides cfg) of a model."""
     if isinstance(model, PlanNetXEnc):
         return {"width": model.width, "depth": model.depth, "emb": model.emb, "heads": model.heads,
-                "layers": model.layers, "ff": model.ff}
+                "layers": model.layers, "ff": model.ff, "lookahead": list(model.lookahead)}
+    if isinstance(model, PlanNetX):
+        return {"width": model.width, "depth": model.depth, "lookahead": list(model.lookahead)}
     return {"width": model.width, "depth": model.depth}
 
 
@@ -189,10 +219,11 @@ def bc_rollout(model: BC, x0: torch.Tensor, P: torch.Tensor) -> tuple[torch.Tens
     x = x0
     xs, us = [x0], []
     base = torch.arange(n + 1, device=P.device)
+    a_t, b_d = model.dyn(x0.dtype)
     for k in range(n):
         idx = torch.clamp(base + k, max=n)
         u = model(x, P[:, idx])
-        x = x @ model.a_d.T + u[:, None] * model.b_d
+        x = x @ a_t + u[:, None] * b_d
         xs.append(x)
         us.append(u)
     return torch.stack(xs, dim=1), torch.stack(us, dim=1)

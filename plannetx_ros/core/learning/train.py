@@ -45,7 +45,7 @@ class TrainConfig:
     model: backend name; width/depth: policy MLP; emb/heads/layers: encoder (plannetx_enc);
     lr: Adam learning rate, cosine-annealed to lr * lr_final_factor over ``epochs``;
     batch_size; epochs; seed; max_train/max_val: use at most that many instances (0 = all);
-    gamma: loss discount; threads: torch threads; time_budget_s: stop after this wall time (0 = none).
+    lookahead: PlanNetX look-ahead stage offsets (empty = the paper's stage-wise input); gamma: loss discount; threads: torch threads; time_budget_s: stop after this wall time (0 = none).
     """
 
     model: str = "plannetx"
@@ -58,6 +58,7 @@ class TrainConfig:
     emb: int = 32
     heads: int = 4
     layers: int = 3
+    lookahead: tuple = ()
     lr: float = 1e-3
     lr_final_factor: float = 0.01
     batch_size: int = 128
@@ -88,6 +89,9 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.gamma must be in (0, 1], got {self.gamma!r}")
         if self.emb % self.heads:
             raise ValueError(f"TrainConfig.emb ({self.emb}) must be divisible by TrainConfig.heads ({self.heads})")
+        object.__setattr__(self, "lookahead", tuple(int(m) for m in self.lookahead))
+        if self.lookahead and self.model == "bc":
+            raise ValueError("TrainConfig.lookahead applies to plannetx, plannetx_enc, plannetx_lu, not bc")
         if self.time_budget_s < 0:
             raise ValueError(f"TrainConfig.time_budget_s must be >= 0, got {self.time_budget_s}")
 
@@ -112,8 +116,8 @@ def build_for(tcfg: TrainConfig, cfg: OcpConfig) -> torch.nn.Module:
         return BC(cfg, width=tcfg.width, depth=tcfg.depth)
     if tcfg.model == "plannetx_enc":
         return PlanNetXEnc(cfg, width=tcfg.width, depth=tcfg.depth, emb=tcfg.emb, heads=tcfg.heads,
-                           layers=tcfg.layers)
-    return PlanNetX(cfg, width=tcfg.width, depth=tcfg.depth)
+                           layers=tcfg.layers, lookahead=tcfg.lookahead)
+    return PlanNetX(cfg, width=tcfg.width, depth=tcfg.depth, lookahead=tcfg.lookahead)
 
 
 def loss_fn(backend: str, model: torch.nn.Module, x0: torch.Tensor, P: torch.Tensor, X: torch.Tensor,
@@ -172,9 +176,11 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
     last = out / "last.pt"
     if last.exists():
         state = torch.load(last, map_location="cpu", weights_only=False)
-        if state["train_config"] != dataclasses.asdict(tcfg) or state["ocp_config_hash"] != cfg.config_hash():
-            raise ValueError(f"{out}: existing run has another training config or OcpConfig; "
-                             "use a new --out folder to start a different run")
+        same = {k: v for k, v in state["train_config"].items() if k != "time_budget_s"} == \
+            {k: v for k, v in dataclasses.asdict(tcfg).items() if k != "time_budget_s"}
+        if not same or state["ocp_config_hash"] != cfg.config_hash():
+            raise ValueError(f"{out}: existing run has another training config or OcpConfig (only "
+                             "time_budget_s may change on resume); use a new --out folder for a different run")
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["opt"])
         sched.load_state_dict(state["sched"])

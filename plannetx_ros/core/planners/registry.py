@@ -56,3 +56,11 @@ register_planner("mpc_casadi", "plannetx_ros.core.planners.mpc:make_mpc_casadi",
                  "the same globally optimal MPC with CasADi (IPOPT) as the convex solver (reference, slower)")
 register_planner("brake", "plannetx_ros.core.planners.fallback:make_brake",
                  "safe braking plan (the fallback of every backend)")
+register_planner("plannetx", "plannetx_ros.core.planners.learned:make_plannetx",
+                 "PlanNetX: learned stage-wise policy rolled out through the exact dynamics (shipped checkpoint)")
+register_planner("plannetx_enc", "plannetx_ros.core.planners.learned:make_plannetx_enc",
+                 "PlanNetXEnc: PlanNetX with a Transformer encoder over the parameter matrix")
+register_planner("bc", "plannetx_ros.core.planners.learned:make_bc",
+                 "behavioural cloning baseline (first control; plan = BC re-applied along its roll-out)")
+register_planner("plannetx_lu", "plannetx_ros.core.planners.learned:make_plannetx_lu",
+                 "PlanNetX trained on the control-trajectory loss L^u (the paper's ablation)")

@@ -1,0 +1,56 @@
+"""`plannetx-ros evaluate`: the paper's Table 1 (open-loop trajectory and policy MSE) on the test set."""
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def register(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--test", default="data/expert/test", help="test split folder (from `plannetx-ros dataset`)")
+    p.add_argument("--models", default="bc,plannetx,plannetx_enc,plannetx_lu",
+                   help="comma-separated backend[=checkpoint] entries (default: the shipped checkpoints)")
+    p.add_argument("--limit", type=int, default=0, help="evaluate on the first LIMIT instances (0 = all)")
+    p.add_argument("--json", default=None, help="also write the metrics to this JSON file")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import torch
+
+    from ..core.learning import dataset as ds
+    from ..core.learning.checkpoint import load_checkpoint
+    from ..core.learning.evaluate import PAPER_TABLE1, evaluate_model
+    from ..core.planners.learned import BACKENDS, shipped_checkpoint
+
+    torch.set_num_threads(1)
+    data = ds.load(args.test, limit=args.limit or None)
+    from ..core.config import OcpConfig
+    import json as _json
+
+    cfg = OcpConfig.from_dict(_json.load(open(Path(args.test) / "manifest.json"))["ocp_config"])
+    rows = {}
+    for entry in [e.strip() for e in args.models.split(",") if e.strip()]:
+        name, _, path = entry.partition("=")
+        if name not in BACKENDS:
+            raise ValueError(f"--models: unknown backend {name!r}; valid: {', '.join(BACKENDS)}")
+        ck = Path(path) if path else shipped_checkpoint(name)
+        if not ck.exists():
+            print(f"{name}: no checkpoint at {ck}, skipped")
+            continue
+        model, meta = load_checkpoint(ck, cfg)
+        rows[name] = {**evaluate_model(model, data), "checkpoint": str(ck)}
+    print(f"Open-loop performance on {len(data)} test instances ({args.test}); MSE in SI units "
+          "(trajectory: states k=1..N, all 4 components; policy: u_0 [m/s^4])")
+    print(f"{'method':14s} {'policy MSE':>11s} {'traj MSE':>10s} | {'paper policy':>12s} {'paper traj':>10s} |"
+          f" {'MSE s':>8s} {'MSE v':>8s} {'MSE a':>8s} {'MSE j':>8s}")
+    for name, r in rows.items():
+        pp = PAPER_TABLE1[name]
+        ptraj = "-" if pp["traj_mse"] is None else f"{pp['traj_mse']:.2f}"
+        print(f"{name:14s} {r['policy_mse']:11.3f} {r['traj_mse']:10.4f} | {pp['policy_mse']:12.2f} {ptraj:>10s} |"
+              f" {r['traj_mse_s']:8.4f} {r['traj_mse_v']:8.4f} {r['traj_mse_a']:8.4f} {r['traj_mse_j']:8.4f}")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump({"test": data.identity, "results": rows, "paper": PAPER_TABLE1}, fh, indent=1)
+    return 0

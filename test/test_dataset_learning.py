@@ -1,0 +1,59 @@
+"""Expert dataset: determinism, resume, refusal to mix OcpConfigs, stored fields."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from plannetx_ros.core.config import OcpConfig
+from plannetx_ros.core.learning import dataset as ds
+from plannetx_ros.core.sampling import is_crash_free
+
+
+def _gen(path, n=24, seed=3, shard=8, cfg=None):
+    return ds.generate(path, cfg or OcpConfig(), ds.DatasetConfig(split="train", n_samples=n, shard_size=shard, seed=seed))
+
+
+def test_generate_deterministic_fields_and_filter(tmp_path):
+    stats = _gen(tmp_path / "a")
+    _gen(tmp_path / "b")
+    a, b = ds.load(tmp_path / "a"), ds.load(tmp_path / "b")
+    assert len(a) == 24 and stats["generated"] == 24 and stats["tried"] >= 24
+    assert 0.0 <= stats["rejection_rate"] < 1.0 and stats["samples_per_s"] > 0
+    for key in ("x0", "P", "X", "U", "max_slack"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+    n = OcpConfig().horizon
+    assert a.P.shape == (24, n + 1, ds.P_DIM) and a.X.shape == (24, n + 1, 4) and a.U.shape == (24, n)
+    np.testing.assert_allclose(a.T, np.arange(n) * OcpConfig().t_d)
+    np.testing.assert_array_equal(a.X[:, 0], a.x0)
+    assert all(is_crash_free(s) for s in a.max_slack)
+    with np.load(tmp_path / "a" / "shard_00000.npz") as z:
+        assert bool(np.all(z["success"])) and not bool(np.any(z["fallback_used"]))
+    c = ds.load(_gen(tmp_path / "c", seed=4) and tmp_path / "c")
+    assert not np.array_equal(a.x0, c.x0)
+
+
+def test_resume_regenerates_only_missing_shards(tmp_path):
+    _gen(tmp_path / "d")
+    full = ds.load(tmp_path / "d")
+    (tmp_path / "d" / "shard_00001.npz").unlink()
+    stats = _gen(tmp_path / "d")
+    assert stats["skipped_shards"] == 2 and stats["generated"] == 8
+    again = ds.load(tmp_path / "d")
+    np.testing.assert_array_equal(full.U, again.U)
+
+
+def test_refuses_to_mix_ocp_configs(tmp_path):
+    _gen(tmp_path / "e", n=8)
+    with pytest.raises(ValueError, match="OcpConfig hash"):
+        _gen(tmp_path / "e", n=8, cfg=OcpConfig(w_s=0.4))
+    with pytest.raises(ValueError, match="OcpConfig hash"):
+        ds.load(tmp_path / "e", OcpConfig(w_s=0.4))
+    with pytest.raises(ValueError, match="seed"):
+        _gen(tmp_path / "e", n=8, seed=99)
+
+
+def test_dataset_config_validation():
+    with pytest.raises(ValueError, match="split"):
+        ds.DatasetConfig(split="holdout")
+    with pytest.raises(ValueError, match="shard_size"):
+        ds.DatasetConfig(shard_size=0)

@@ -1,0 +1,85 @@
+"""Models: torch roll-out == core dynamics, fused numpy == torch, each model overfits a tiny set."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from plannetx_ros.core.config import OcpConfig
+from plannetx_ros.core.dynamics import discrete_matrices, rollout
+from plannetx_ros.core.learning import dataset as ds
+from plannetx_ros.core.learning.compress import fast_model
+from plannetx_ros.core.learning.models import BC, PlanNetX, PlanNetXEnc, predict, torch_rollout
+from plannetx_ros.core.learning.train import TrainConfig, build_for, loss_fn
+
+torch.set_num_threads(1)
+CFG = OcpConfig()
+
+
+@pytest.fixture(scope="module")
+def tiny() -> ds.ExpertData:
+    return ds.solve_instances(CFG, 32, seed=11)
+
+
+def test_torch_rollout_equals_core_dynamics(rng):
+    a_d, b_d = discrete_matrices(CFG.t_d)
+    x0 = rng.normal(size=(5, 4))
+    U = rng.normal(size=(5, CFG.horizon)) * 5
+    X = torch_rollout(torch.tensor(x0), torch.tensor(U), torch.tensor(np.array(a_d)), torch.tensor(np.array(b_d)))
+    for i in range(5):
+        np.testing.assert_allclose(X[i].numpy(), rollout(x0[i], U[i], CFG.t_d), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("cls", [PlanNetX, PlanNetXEnc])
+def test_model_states_are_the_rollout_of_its_controls(cls, tiny):
+    torch.manual_seed(0)
+    m = cls(CFG, width=32, depth=2).double()
+    with torch.no_grad():
+        X, U = m(torch.tensor(tiny.x0[:4]), torch.tensor(tiny.P[:4]))
+    for i in range(4):
+        np.testing.assert_allclose(X[i].numpy(), rollout(tiny.x0[i], U[i].numpy(), CFG.t_d), rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("make", [lambda: PlanNetX(CFG, 32, 2), lambda: PlanNetX(CFG, 32, 2, lookahead=(1, 5, 30)),
+                                  lambda: PlanNetXEnc(CFG, 32, 2, lookahead=(2,)), lambda: BC(CFG, 32, 2)])
+def test_fused_numpy_equals_torch(make, tiny):
+    torch.manual_seed(1)
+    m = make().eval()
+    with torch.inference_mode():
+        X, U = predict(m, torch.tensor(tiny.x0[:6], dtype=torch.float32), torch.tensor(tiny.P[:6], dtype=torch.float32))
+    f = fast_model(m, np.float64)
+    for i in range(6):
+        Xf, Uf = f.plan(tiny.x0[i], tiny.P[i])
+        np.testing.assert_allclose(Uf, U[i].numpy(), rtol=1e-4, atol=1e-3)
+        np.testing.assert_allclose(Xf, X[i].numpy(), rtol=1e-4, atol=1e-3)
+        assert f.first_control(tiny.x0[i], tiny.P[i]) == pytest.approx(Uf[0], rel=1e-9, abs=1e-9)
+
+
+@pytest.mark.parametrize("backend", ["plannetx", "plannetx_enc", "plannetx_lu", "bc"])
+def test_each_model_overfits_a_tiny_dataset(backend, tiny):
+    torch.manual_seed(0)
+    tcfg = TrainConfig(model=backend, width=64, depth=2, lookahead=(1, 4, 10) if backend == "plannetx" else ())
+    model = build_for(tcfg, CFG)
+    f = lambda a: torch.tensor(a, dtype=torch.float32)  # noqa: E731
+    x0, P, X, U = f(tiny.x0), f(tiny.P), f(tiny.X), f(tiny.U)
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    with torch.no_grad():
+        first = float(loss_fn(backend, model, x0, P, X, U, 0.98))
+    steps = 120 if backend != "plannetx_enc" else 90
+    for _ in range(steps):
+        loss = loss_fn(backend, model, x0, P, X, U, 0.98)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        last = float(loss_fn(backend, model, x0, P, X, U, 0.98))
+    assert last < first / 10, (backend, first, last)
+
+
+def test_model_argument_validation():
+    with pytest.raises(ValueError, match="lookahead"):
+        PlanNetX(CFG, lookahead=(0,))
+    with pytest.raises(ValueError, match="TrainConfig.model"):
+        TrainConfig(model="resnet")
+    with pytest.raises(ValueError, match="TrainConfig.heads"):
+        TrainConfig(model="plannetx_enc", emb=30, heads=4)
