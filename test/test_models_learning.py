@@ -83,3 +83,25 @@ def test_model_argument_validation():
         TrainConfig(model="resnet")
     with pytest.raises(ValueError, match="TrainConfig.heads"):
         TrainConfig(model="plannetx_enc", emb=30, heads=4)
+
+
+def test_native_kernel_equals_numpy(tiny):
+    torch.manual_seed(3)
+    m = PlanNetX(CFG, 48, 3, lookahead=(1, 7)).eval()
+    ref = fast_model(m, np.float32)
+    nat = fast_model(m, np.float32, native=True)
+    if not nat.native:
+        pytest.skip("no C compiler: the native kernel falls back to numpy")
+    for i in range(4):
+        a, b = ref.plan(tiny.x0[i], tiny.P[i]), nat.plan(tiny.x0[i], tiny.P[i])
+        np.testing.assert_allclose(b[1], a[1], rtol=1e-4, atol=1e-3)
+        np.testing.assert_allclose(b[0], a[0], rtol=1e-4, atol=1e-3)
+
+
+def test_pruning_keeps_the_largest_units(tiny):
+    torch.manual_seed(4)
+    m = PlanNetX(CFG, 40, 3).eval()
+    full, half = fast_model(m, np.float64), fast_model(m, np.float64, keep=0.5)
+    assert half.width == 20 and all(w.shape == (20, 20) for w, _ in half.hidden)
+    X, U = half.plan(tiny.x0[0], tiny.P[0])
+    assert np.all(np.isfinite(X)) and X.shape == full.plan(tiny.x0[0], tiny.P[0])[0].shape

@@ -114,8 +114,13 @@ def _ablation(cfg, problems, reps: int) -> dict:
 
     variants = {"torch (autograd on)": torch_autograd, "torch inference_mode": torch_inference}
     for dtype in ("float64", "float32"):
-        fast = make_planner("plannetx", cfg, dtype=dtype)._fast
+        fast = make_planner("plannetx", cfg, engine="numpy", dtype=dtype)._fast
         variants[f"fused numpy {dtype}"] = lambda xp, f=fast: f.plan(*xp)
+    fast = make_planner("plannetx", cfg, engine="native")._fast
+    variants["fused C kernel float32" if fast.native else "fused (no C compiler)"] = lambda xp, f=fast: f.plan(*xp)
+    for keep in (0.5, 0.25):
+        pruned = make_planner("plannetx", cfg, engine="native", keep=keep)._fast
+        variants[f"C kernel, l1-pruned keep {keep}"] = lambda xp, f=pruned: f.plan(*xp)
     out = {}
     for label, fn in variants.items():
         out[label] = _stats([_min_time(fn, xp, reps) for xp in inputs])

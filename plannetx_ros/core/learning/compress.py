@@ -45,14 +45,104 @@ def prune_hidden(layers: list[tuple[np.ndarray, np.ndarray]], keep: float) -> li
     return out
 
 
-class FastPlanNetX:
-    """Numpy roll-out of a trained PlanNetX / PlanNetXEnc (the encoder runs once per plan in torch).
+_C_SOURCE = r"""
+/* Fused PlanNetX roll-out: n steps of h = relu(pre_k + Wx^T f(x_k)); hidden ReLU layers; u = w.h + b;
+   x_{k+1} = A x_k + B u. Weights float32 row-major, states float64. Built by compress._native(). */
+#include <string.h>
+#define HMAX 1024
+void plx_rollout(int n, int H, int nh, const float *pre, const float *wx, const float *hw, const float *hb,
+                 const float *wo, double bo, double u_scale, const double *A, const double *B, double sc,
+                 double dmin, double dmax, double *X, double *U) {
+    float h[HMAX], g[HMAX];
+    double x[4] = {X[0], X[1], X[2], X[3]};
+    for (int k = 0; k < n; ++k) {
+        double d = sc - x[0];
+        d = d < dmin ? dmin : (d > dmax ? dmax : d);
+        const float f[5] = {(float)x[0], (float)x[1], (float)x[2], (float)x[3], (float)d};
+        const float *p = pre + (long)k * H;
+        for (int i = 0; i < H; ++i) {
+            float v = p[i] + f[0] * wx[i] + f[1] * wx[H + i] + f[2] * wx[2 * H + i] + f[3] * wx[3 * H + i]
+                      + f[4] * wx[4 * H + i];
+            h[i] = v > 0.f ? v : 0.f;
+        }
+        for (int l = 0; l < nh; ++l) {
+            const float *W = hw + (long)l * H * H, *b = hb + (long)l * H;
+            for (int i = 0; i < H; ++i) {
+                const float *w = W + (long)i * H;
+                float acc = 0.f;
+                for (int j = 0; j < H; ++j) acc += w[j] * h[j];
+                acc += b[i];
+                g[i] = acc > 0.f ? acc : 0.f;
+            }
+            memcpy(h, g, sizeof(float) * H);
+        }
+        float acc = 0.f;
+        for (int j = 0; j < H; ++j) acc += wo[j] * h[j];
+        double u = ((double)acc + bo) * u_scale;
+        double y[4];
+        for (int r = 0; r < 4; ++r)
+            y[r] = A[4 * r] * x[0] + A[4 * r + 1] * x[1] + A[4 * r + 2] * x[2] + A[4 * r + 3] * x[3] + B[r] * u;
+        memcpy(x, y, sizeof x);
+        U[k] = u;
+        memcpy(X + 4 * (k + 1), x, sizeof x);
+    }
+}
+"""
+_C_FLAGS = ["-O3", "-march=native", "-ffast-math", "-fPIC", "-shared", "-std=c99"]
+_C_LIB = None
 
-    ``dtype`` float32 (default: half the memory traffic) or float64. The result matches the torch
-    model to float rounding (a test checks it).
+
+def _native():
+    """The compiled roll-out kernel (built once into the project's cache dir), or None without a compiler."""
+    global _C_LIB
+    if _C_LIB is not None:
+        return _C_LIB or None
+    import ctypes
+    import hashlib
+    import os
+    import shutil
+    import subprocess
+    import tempfile
+
+    from ..planners._native import _cpu_tag, cache_dir
+
+    key = hashlib.sha256((_C_SOURCE + " ".join(_C_FLAGS) + _cpu_tag()).encode()).hexdigest()[:16]
+    target = cache_dir() / f"plx_rollout_{key}.so"
+    try:
+        if not target.exists():
+            cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+            if not cc:
+                raise OSError("no C compiler")
+            target.parent.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=target.parent) as tmpd:
+                src = os.path.join(tmpd, "rollout.c")
+                with open(src, "w", encoding="utf-8") as fh:
+                    fh.write(_C_SOURCE)
+                out = os.path.join(tmpd, "rollout.so")
+                proc = subprocess.run([cc, *_C_FLAGS, "-o", out, src], capture_output=True, text=True)
+                if proc.returncode != 0:
+                    raise OSError(proc.stderr[:500])
+                os.replace(out, target)
+        lib = ctypes.CDLL(str(target))
+        vp, i, d = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
+        lib.plx_rollout.restype = None
+        lib.plx_rollout.argtypes = [i, i, i, vp, vp, vp, vp, vp, d, d, vp, vp, d, d, d, vp, vp]
+        _C_LIB = lib
+    except OSError as exc:
+        log.warning("fused C roll-out unavailable (%s); using the numpy roll-out", exc)
+        _C_LIB = False
+    return _C_LIB or None
+
+
+class FastPlanNetX:
+    """Fused roll-out of a trained PlanNetX / PlanNetXEnc (the encoder runs once per plan in torch).
+
+    ``dtype`` float32 (default: half the memory traffic) or float64 for the numpy path; ``native``
+    (float32 only): run the per-step loop in the compiled C kernel (``_C_SOURCE``), falling back to
+    numpy when no compiler is available. Results match the torch model to float rounding (tested).
     """
 
-    def __init__(self, model: PlanNetX, dtype: type = np.float32, keep: float = 1.0) -> None:
+    def __init__(self, model: PlanNetX, dtype: type = np.float32, keep: float = 1.0, native: bool = False) -> None:
         if not isinstance(model, PlanNetX):
             raise ValueError(f"FastPlanNetX needs a PlanNetX/PlanNetXEnc, got {type(model).__name__}")
         self.model = model.eval()
@@ -94,6 +184,21 @@ class FastPlanNetX:
         self._a = [[float(a_d[i, j]) for j in range(4)] for i in range(4)]
         self._b = [float(v) for v in b_d]
         self.width = int(self.c1.size)
+        self._lib = _native() if (native and dtype == np.float32 and self.width <= 1024) else None
+        if self._lib is not None:
+            import ctypes
+
+            f32 = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
+            self._c_wx = f32(self.w_x)
+            self._c_hw = f32(np.stack([w for w, _ in self.hidden])) if self.hidden else np.zeros(1, np.float32)
+            self._c_hb = f32(np.stack([b for _, b in self.hidden])) if self.hidden else np.zeros(1, np.float32)
+            self._c_wo = f32(self.w_out)
+            self._c_a = np.ascontiguousarray(a_d, dtype=np.float64)
+            self._c_b = np.ascontiguousarray(b_d, dtype=np.float64)
+            ptr = lambda a: ctypes.c_void_p(a.ctypes.data)  # noqa: E731
+            self._c_static = (ptr(self._c_wx), ptr(self._c_hw), ptr(self._c_hb), ptr(self._c_wo))
+            self._c_dyn = (ptr(self._c_a), ptr(self._c_b))
+        self.native = self._lib is not None
 
     def _param_features(self, P: np.ndarray, stages: int) -> np.ndarray:
         n = stages
@@ -125,6 +230,16 @@ class FastPlanNetX:
     def plan(self, x0: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Roll-out: X (N+1, 4), U (N,) float64."""
         pre = self._pre(x0, P, self.n)
+        if self._lib is not None:
+            pre = np.ascontiguousarray(pre, dtype=np.float32)
+            X = np.empty((self.n + 1, 4))
+            X[0] = x0
+            U = np.empty(self.n)
+            wx, hw, hb, wo = self._c_static
+            self._lib.plx_rollout(self.n, self.width, len(self.hidden), pre.ctypes.data, wx, hw, hb, wo,
+                                  self.b_out, self.u_scale, *self._c_dyn, float(P[0, 5]), D_CHANGE_MIN,
+                                  D_CHANGE_MAX, X.ctypes.data, U.ctypes.data)
+            return X, U
         (a00, a01, a02, a03), (_, a11, a12, a13), (_, _, a22, a23), (_, _, _, a33) = self._a
         b0, b1, b2, b3 = self._b
         s, v, a, j = (float(x) for x in x0)
@@ -191,8 +306,8 @@ class FastBC:
         return X, U
 
 
-def fast_model(model: torch.nn.Module, dtype: type = np.float32, keep: float = 1.0):
-    """The numpy inference object of a trained model."""
+def fast_model(model: torch.nn.Module, dtype: type = np.float32, keep: float = 1.0, native: bool = False):
+    """The fused inference object of a trained model (``native``: C kernel for PlanNetX roll-outs)."""
     if isinstance(model, BC):
         return FastBC(model, dtype)
-    return FastPlanNetX(model, dtype, keep)
+    return FastPlanNetX(model, dtype, keep, native)

@@ -2,8 +2,9 @@
 
 Each loads a self-describing checkpoint (default: the one shipped in ``plannetx_ros/models/``;
 another by ``checkpoint=PATH``), refuses one made for another OcpConfig, and plans with the fused
-numpy roll-out of :mod:`plannetx_ros.core.learning.compress` (no autograd; ``engine="torch"``
-runs the torch model under ``torch.inference_mode`` instead, for reference).
+roll-out of :mod:`plannetx_ros.core.learning.compress` (no autograd: parameter-only inputs in one
+matmul per plan, the 30-step loop in a compiled C kernel, or numpy with ``engine="numpy"``;
+``engine="torch"`` runs the torch model under ``torch.inference_mode``, for reference).
 
 Plans: states come from the exact dynamics roll-out of the predicted controls, so a plan is
 always dynamically consistent. For ``bc`` the plan is BC re-applied at every stage of its own
@@ -30,7 +31,7 @@ from .fallback import braking_plan
 log = logging.getLogger(__name__)
 
 BACKENDS = ("plannetx", "plannetx_enc", "bc", "plannetx_lu")
-ENGINES = ("numpy", "torch")
+ENGINES = ("native", "numpy", "torch")
 
 
 def shipped_checkpoint(backend: str) -> Path:
@@ -42,13 +43,15 @@ class LearnedPlanner:
     """A trained network as a ``Planner``. Built once (model load + export); ``plan`` allocates no modules.
 
     cfg: the OcpConfig to plan for (must equal the checkpoint's); backend: one of ``BACKENDS``;
-    checkpoint: path (default: shipped); engine: 'numpy' (fused, default) or 'torch';
+    checkpoint: path (default: shipped); engine: 'native' (default: fused roll-out with the per-step
+    loop in a small compiled C kernel; numpy when no C compiler is available), 'numpy' (fused numpy
+    roll-out) or 'torch' (the torch model under inference_mode, reference);
     dtype: 'float32' (default) or 'float64' for the numpy engine; keep: fraction of hidden units
     kept by l1-structured pruning (1.0 = none).
     """
 
     def __init__(self, cfg: OcpConfig, backend: str, checkpoint: Optional[str | Path] = None,
-                 engine: str = "numpy", dtype: str = "float32", keep: float = 1.0) -> None:
+                 engine: str = "native", dtype: str = "float32", keep: float = 1.0) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         if engine not in ENGINES:
@@ -72,7 +75,8 @@ class LearnedPlanner:
         self.engine = engine
         self._torch = torch
         self._params = problem_params
-        self._fast = fast_model(self.model, np.float32 if dtype == "float32" else np.float64, keep)
+        self._fast = fast_model(self.model, np.float32 if dtype == "float32" else np.float64, keep,
+                                native=(engine == "native"))
 
     def reset(self) -> None:
         """Stateless: nothing to forget."""
@@ -85,7 +89,7 @@ class LearnedPlanner:
 
     def predict(self, x0: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Raw prediction X (N+1, 4), U (N,) for x0 (4,) and P (N+1, 6) (may be non-finite)."""
-        if self.engine == "numpy":
+        if self.engine != "torch":
             return self._fast.plan(x0, P)
         from ..learning.models import predict
 
