@@ -18,6 +18,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train": ("plannetx_ros.commands.train", "train a learned planner (plannetx, plannetx_enc, bc, plannetx_lu) from YAML"),
     "evaluate": ("plannetx_ros.commands.evaluate", "open-loop metrics on the test set (the paper's Table 1)"),
     "bench-planners": ("plannetx_ros.commands.bench_planners", "planning/policy time of all planners (paper method)"),
+    "launch": ("plannetx_ros.commands.launch", "start scenario_player, planner and mcap_logger as processes (one domain)"),
+    "swap": ("plannetx_ros.commands.swap", "switch the running planner node's backend: `swap NAME`"),
+    "bag-info": ("plannetx_ros.commands.bag_info", "topics, counts, duration and planner switches of a bag"),
+    "demo-nodes": ("plannetx_ros.commands.demo_nodes", "three-node closed loop with a runtime swap, bags and a summary"),
+    "bench-ros": ("plannetx_ros.commands.bench_ros", "ROS benchmarks: `bench-ros latency`, `bench-ros logger`"),
 }
 
 

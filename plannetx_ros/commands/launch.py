@@ -1,0 +1,215 @@
+"""`plannetx-ros launch`: the three nodes as separate processes (like ``ros2 launch``, which PyPI lacks).
+
+One ROS domain, discovery restricted to localhost, the params files of ``params/``; SIGINT/SIGTERM
+are forwarded to the nodes, which are then stopped cleanly (SIGINT, then SIGTERM, then SIGKILL).
+By default it returns when the scenario ends (the player exits) and the bag is closed.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import IO, Any, Mapping, Optional, Sequence
+
+import yaml
+
+NODES = ("scenario_player", "planner", "mcap_logger")
+
+
+def params_dir() -> Path:
+    """The params folder: $PLANNETX_PARAMS_DIR, the source checkout, or <prefix>/share/plannetx_ros/params."""
+    env = os.environ.get("PLANNETX_PARAMS_DIR")
+    if env:
+        return Path(env)
+    here = Path(__file__).resolve().parents[2] / "params"
+    if (here / "ocp.yaml").exists():
+        return here
+    return Path(sys.prefix) / "share" / "plannetx_ros" / "params"
+
+
+def ros_env(domain_id: int, base: Optional[Mapping[str, str]] = None) -> dict[str, str]:
+    """The environment for node processes: inherited (keeps the wheels' LD_LIBRARY_PATH), own domain, localhost."""
+    if not 0 <= int(domain_id) <= 101:
+        raise ValueError(f"domain id must be in [0, 101], got {domain_id}")
+    env = dict(os.environ if base is None else base)
+    env["ROS_DOMAIN_ID"] = str(int(domain_id))
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+def node_command(name: str, overrides: Optional[Mapping[str, Any]] = None, params: Optional[Path] = None,
+                 override_file: Optional[Path] = None) -> list[str]:
+    """The command line that starts node ``name`` with its params files, then ``overrides``.
+
+    Overrides are written to ``override_file`` (a params file keyed by the node's full name, passed
+    last): a node-specific params-file entry wins over a plain ``-p`` (which applies to ``/**``).
+    """
+    if name not in NODES:
+        raise ValueError(f"unknown node {name!r}; valid nodes: {', '.join(NODES)}")
+    exe = Path(sys.executable).parent / name
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", f"plannetx_ros.nodes.{name}"]
+    pdir = params if params is not None else params_dir()
+    cmd.append("--ros-args")
+    for f in (pdir / "ocp.yaml", pdir / f"{name}.yaml"):
+        if f.exists():
+            cmd += ["--params-file", str(f)]
+    if overrides:
+        if override_file is None:
+            override_file = Path(tempfile.mkdtemp(prefix="plannetx_params_")) / f"{name}.yaml"
+        override_file.parent.mkdir(parents=True, exist_ok=True)
+        data = {f"/plannetx/{name}": {"ros__parameters": {k: (list(v) if isinstance(v, tuple) else v)
+                                                          for k, v in overrides.items()}}}
+        override_file.write_text(yaml.safe_dump(data, sort_keys=False))
+        cmd += ["--params-file", str(override_file)]
+    return cmd
+
+
+class NodeGroup:
+    """Node processes sharing one domain; ``stop()`` ends them all (SIGINT, then SIGTERM, then SIGKILL)."""
+
+    def __init__(self, domain_id: int, log_dir: Optional[Path] = None, params: Optional[Path] = None) -> None:
+        self.env = ros_env(domain_id)
+        self.domain_id = int(domain_id)
+        self.log_dir = log_dir
+        self.params = params
+        self.procs: dict[str, subprocess.Popen] = {}
+        self._logs: list[IO] = []
+        self._tmp: Optional[Path] = None
+
+    def start(self, name: str, overrides: Optional[Mapping[str, Any]] = None) -> subprocess.Popen:
+        out: Any = None
+        if self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            out = open(self.log_dir / f"{name}.log", "w")
+            self._logs.append(out)
+        ofile = None
+        if overrides:
+            self._tmp = self._tmp or Path(tempfile.mkdtemp(prefix="plannetx_launch_"))
+            ofile = self._tmp / f"{name}.override.yaml"
+        proc = subprocess.Popen(node_command(name, overrides, self.params, ofile), env=self.env, stdout=out,
+                                stderr=subprocess.STDOUT if out else None, start_new_session=True)
+        self.procs[name] = proc
+        return proc
+
+    def signal(self, sig: int) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(sig)
+
+    def stop(self, timeout: float = 10.0, order: Sequence[str] = NODES) -> dict[str, int]:
+        """Stop in ``order`` (SIGINT each, wait), escalating for any that hangs. Returns exit codes."""
+        for name in order:
+            p = self.procs.get(name)
+            if p is None or p.poll() is not None:
+                continue
+            p.send_signal(signal.SIGINT)
+            try:
+                p.wait(timeout)
+            except subprocess.TimeoutExpired:
+                p.terminate()
+                try:
+                    p.wait(timeout)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        for f in self._logs:
+            f.close()
+        self._logs.clear()
+        if self._tmp is not None:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp = None
+        return {n: p.returncode for n, p in self.procs.items()}
+
+    def __enter__(self) -> "NodeGroup":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.stop()
+
+
+def run_loop(domain_id: int, scenario: str, seed: int, planner: str, bag: Optional[Path], mode: str = "lockstep",
+             preload: Sequence[str] = (), extra: Optional[Mapping[str, Mapping[str, Any]]] = None,
+             log_dir: Optional[Path] = None, exit_on_done: bool = True, timeout: Optional[float] = None,
+             on_started: Any = None) -> dict[str, int]:
+    """Start logger (if ``bag``), planner and player; wait for the player (or a stop signal / ``timeout``
+    wall seconds); stop the rest. ``on_started(group)`` runs once all are started (e.g. to swap).
+    Returns the exit codes."""
+    extra = extra or {}
+    stop = {"sig": None}
+
+    def handler(sig: int, _frame: Any) -> None:
+        stop["sig"] = sig
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    group = NodeGroup(domain_id, log_dir)
+    try:
+        if bag is not None:
+            group.start("mcap_logger", {"output": str(bag), **extra.get("mcap_logger", {})})
+        p_over: dict[str, Any] = {"planner": planner, **extra.get("planner", {})}
+        if preload:
+            p_over["preload_planners"] = list(preload)
+        group.start("planner", p_over)
+        group.start("scenario_player", {"scenario": scenario, "seed": seed, "mode": mode, "exit_on_done": exit_on_done,
+                                        "wait_for_subscribers": 2 if bag is not None else 1,
+                                        **extra.get("scenario_player", {})})
+        if on_started is not None:
+            on_started(group)
+        t_end = None if timeout is None else time.monotonic() + timeout
+        player = group.procs["scenario_player"]
+        while stop["sig"] is None and player.poll() is None:
+            if any(p.poll() is not None for n, p in group.procs.items() if n != "scenario_player"):
+                break  # planner or logger died: stop everything
+            if t_end is not None and time.monotonic() > t_end:
+                break
+            try:
+                player.wait(0.1)
+            except subprocess.TimeoutExpired:
+                pass
+        return group.stop()
+    finally:
+        group.stop()
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def register(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", default="braking", help="braking | speed_limit_down | speed_limit_up | cut_in (or <kind>_<seed>)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--planner", default="mpc", help="initial backend (see `plannetx-ros planners`)")
+    p.add_argument("--preload", default="", help="comma-separated backends to build at start (default: all)")
+    p.add_argument("--mode", default="lockstep", choices=("lockstep", "realtime"))
+    p.add_argument("--bag", type=Path, default=None, help="bag folder to record (default bags/plannetx_<time>)")
+    p.add_argument("--no-logger", action="store_true", help="do not record a bag")
+    p.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    p.add_argument("--keep-running", action="store_true", help="keep the nodes running after the scenario (Ctrl-C stops)")
+    p.add_argument("--step-period", type=float, default=0.0, help="lockstep pacing, s per step (wall)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if shutil.which("scenario_player") is None and not (Path(sys.executable).parent / "scenario_player").exists():
+        print("note: console scripts not found next to python; using `python -m`", file=sys.stderr)
+    bag = None
+    if not args.no_logger:
+        bag = args.bag or Path("bags") / time.strftime("plannetx_%Y%m%d_%H%M%S")
+        if bag.exists():
+            raise ValueError(f"bag folder {bag} already exists")
+    preload = [s for s in args.preload.split(",") if s]
+    rcs = run_loop(args.domain_id, args.scenario, args.seed, args.planner, bag, args.mode, preload,
+                   {"scenario_player": {"min_step_period_s": args.step_period}}, exit_on_done=not args.keep_running)
+    print("exit codes: " + ", ".join(f"{n}={rc}" for n, rc in rcs.items()))
+    if bag is not None and bag.exists():
+        print(f"bag: {bag}  (inspect with `plannetx-ros bag-info {bag}`)")
+    return 0 if all(rc in (0, -signal.SIGINT, 130) for rc in rcs.values()) else 1

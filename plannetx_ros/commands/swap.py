@@ -1,0 +1,52 @@
+"""`plannetx-ros swap NAME`: set the planner node's ``planner`` parameter from another process."""
+from __future__ import annotations
+
+import argparse
+import os
+
+
+def set_planner(name: str, domain_id: int, node: str = "/plannetx/planner", timeout: float = 10.0) -> tuple[bool, str]:
+    """Ask ``node`` to switch to backend ``name``; returns (accepted, reason). ValueError if not reachable."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    from rclpy.signals import SignalHandlerOptions
+
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=int(domain_id), signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        n = rclpy.create_node(f"plannetx_swap_{os.getpid()}", context=ctx, start_parameter_services=False)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(n)
+        client = AsyncParameterClient(n, node)
+        if not client.wait_for_services(timeout_sec=timeout):
+            raise ValueError(f"no parameter services of {node} in ROS domain {domain_id} within {timeout:g} s")
+        fut = client.set_parameters([Parameter("planner", Parameter.Type.STRING, name)])
+        ex.spin_until_future_complete(fut, timeout_sec=timeout)
+        if not fut.done():
+            raise ValueError(f"{node} did not answer within {timeout:g} s")
+        result = fut.result().results[0]
+        n.destroy_node()
+        return bool(result.successful), str(result.reason)
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def register(p: argparse.ArgumentParser) -> None:
+    p.add_argument("name", help="backend name (see `plannetx-ros planners`)")
+    p.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    p.add_argument("--node", default="/plannetx/planner")
+    p.add_argument("--timeout", type=float, default=10.0)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    ok, reason = set_planner(args.name, args.domain_id, args.node, args.timeout)
+    if ok:
+        print(f"{args.node}: planner set to {args.name}")
+        return 0
+    print(f"{args.node}: rejected planner {args.name!r}: {reason}")
+    return 1
