@@ -9,6 +9,7 @@
     plan_retries: 2            # [0, 1000], re-publications before the braking control is applied
     min_step_period_s: 0.0     # s [0, 10], lockstep pacing (0 = as fast as plans come)
     wait_for_subscribers: 1    # [0, 100], start once this many subscribers see scenario/ego_state
+    wait_for_logger: false     # also wait until mcap_logger/status reports every recorded topic connected
     wait_for_planner_s: 30.0   # s [0, 3600], start anyway after this
     start_time_s: 0.0          # s [0, 1e9], simulated time (stamps, /clock) of step 0
     exit_on_done: false        # exit the process when the scenario ends

@@ -163,6 +163,7 @@ def run_loop(domain_id: int, scenario: str, seed: int, planner: str, bag: Option
         group.start("planner", p_over)
         group.start("scenario_player", {"scenario": scenario, "seed": seed, "mode": mode, "exit_on_done": exit_on_done,
                                         "wait_for_subscribers": 2 if bag is not None else 1,
+                                        "wait_for_logger": bag is not None,
                                         **extra.get("scenario_player", {})})
         if on_started is not None:
             on_started(group)

@@ -5,7 +5,8 @@ subscriptions (the exact CDR wire bytes, as rosbag2 does) into the rosbag2 layou
 Every received message is written at once (the writer is far faster than DDS delivery), so nothing
 received is lost; SIGINT/SIGTERM stop the spin, the queue is drained for ``drain_s`` and the bag is
 closed cleanly (also on node shutdown). ``mcap_logger/status`` reports counts every
-``status_period_s``. Topics of unknown type are subscribed once the graph shows their type.
+``status_period_s`` and whenever the set of topics with a matched publisher changes (latched, so
+the player can wait until the recording is connected). Topics of unknown type are subscribed once the graph shows their type.
 """
 from __future__ import annotations
 
@@ -103,6 +104,7 @@ class McapLoggerNode(Node):
         self.counts: dict[str, int] = {}
         self.bytes = 0
         self._conns: dict[str, Any] = {}
+        self._subs: dict[str, Any] = {}
         self._qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.config.qos_depth,
                                durability=DurabilityPolicy.VOLATILE,
                                reliability=ReliabilityPolicy.RELIABLE if self.config.reliability == "reliable"
@@ -115,7 +117,12 @@ class McapLoggerNode(Node):
             else:
                 self._unresolved.append(full)
         self._discover_timer = self.create_timer(0.5, self._discover) if self._unresolved else None
-        self.pub_status = self.create_publisher(DiagnosticArray, LOGGER_STATUS, 10)
+        # Latched (transient local), so a late subscriber (the player waiting for the recording) gets it.
+        self.pub_status = self.create_publisher(DiagnosticArray, LOGGER_STATUS, QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self._connected: tuple[str, ...] = ()
+        self._conn_timer = self.create_timer(0.05, self._check_connected)
         if self.config.status_period_s > 0:
             self.create_timer(self.config.status_period_s, self.publish_status)
         self.get_logger().info(f"recording {len(self.config.topics)} topic(s) to {self.path}")
@@ -134,7 +141,14 @@ class McapLoggerNode(Node):
                 self.counts[topic] += 1
                 self.bytes += len(raw)
 
-        self.create_subscription(_msg_class(type_name), topic, write, self._qos, raw=True)
+        self._subs[topic] = self.create_subscription(_msg_class(type_name), topic, write, self._qos, raw=True)
+
+    def _check_connected(self) -> None:
+        """Publish the status as soon as the set of topics with a matched publisher changes."""
+        connected = tuple(t for t, sub in self._subs.items() if sub.get_publisher_count() > 0)
+        if connected != self._connected:
+            self._connected = connected
+            self.publish_status()
 
     def _discover(self) -> None:
         known = dict(self.get_topic_names_and_types())
@@ -154,7 +168,9 @@ class McapLoggerNode(Node):
         return sum(self.counts.values())
 
     def publish_status(self) -> None:
-        values = {"output": str(self.path), "received": self.total(), "bytes": self.bytes}
+        values = {"output": str(self.path), "received": self.total(), "bytes": self.bytes,
+                  "topics": len(self.config.topics), "connected": len(self._connected),
+                  "connected_topics": ",".join(self._connected)}
         values.update({f"count:{k}": v for k, v in self.counts.items()})
         self.pub_status.publish(ma.diagnostic_msg(ma.LOGGER_STATUS_NAME, self.get_clock().now().nanoseconds, 0,
                                                   f"{self.total()} messages", values))

@@ -16,6 +16,7 @@ from typing import Any, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
@@ -27,7 +28,7 @@ from plannetx_ros.core.sim.closed_loop import COLLISION, ClosedLoopSim
 from plannetx_ros.core.sim.player import PLAYER_MODES, PlayerConfig, braking_control, control_at
 from plannetx_ros.core.scenarios import SCENARIO_KINDS
 
-from ._common import (CLOCK, CONTROLS, EGO_STATE, LEAD_PREDICTION, NAMESPACE, SCENARIO_STATUS, SPEED_LIMIT,
+from ._common import (CLOCK, CONTROLS, EGO_STATE, LEAD_PREDICTION, LOGGER_STATUS, NAMESPACE, SCENARIO_STATUS, SPEED_LIMIT,
                       declare_ocp, descriptor, interface_qos, run_main)
 
 
@@ -51,6 +52,8 @@ class ScenarioPlayerNode(Node):
                                                float_range=(0.0, 10.0), **ro))
         d("wait_for_subscribers", 1, descriptor("start once this many subscribers see scenario/ego_state",
                                                 int_range=(0, 100), **ro))
+        d("wait_for_logger", False, descriptor("also wait until mcap_logger/status reports every recorded topic "
+                                               "connected (so the bag holds step 0)", **ro))
         d("wait_for_planner_s", 30.0, descriptor("start anyway after this wall time", float_range=(0.0, 3600.0), **ro))
         d("start_time_s", 0.0, descriptor("simulated time of step 0 (s)", float_range=(0.0, 1e9), **ro))
         d("exit_on_done", False, descriptor("exit the process when the scenario ends", **ro))
@@ -69,6 +72,11 @@ class ScenarioPlayerNode(Node):
         self.pub_ego = self.create_publisher(JointTrajectory, EGO_STATE, qos)
         self.pub_status = self.create_publisher(DiagnosticArray, SCENARIO_STATUS, qos)
         self.create_subscription(JointTrajectory, CONTROLS, self._on_controls, qos)
+        self._logger_ready = not self.config.wait_for_logger
+        if self.config.wait_for_logger:
+            latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            self._logger_sub = self.create_subscription(DiagnosticArray, LOGGER_STATUS, self._on_logger_status, latched)
         self.finished = False
         self.running = False
         self.timeouts = 0
@@ -89,13 +97,24 @@ class ScenarioPlayerNode(Node):
                                f"{self.sim.n_steps} steps, {self.config.mode}")
 
     # ------------------------------------------------------------------ start
+    def _on_logger_status(self, msg: DiagnosticArray) -> None:
+        try:
+            values, _ = ma.msg_to_status(msg, ma.LOGGER_STATUS_NAME)
+            self._logger_ready = int(values["connected"]) >= int(values["topics"])
+        except (ValueError, KeyError):
+            pass
+
     def _on_wait(self) -> None:
-        subs = self.pub_ego.get_subscription_count()
+        n = self.config.wait_for_subscribers
+        subs = min(self.pub_ego.get_subscription_count(), self.pub_lead.get_subscription_count(),
+                   self.pub_limit.get_subscription_count())
+        ready = subs >= n and self._logger_ready
         waited = time.monotonic() - self._started_wait
-        if subs < self.config.wait_for_subscribers and waited < self.config.wait_for_planner_s:
+        if not ready and waited < self.config.wait_for_planner_s:
             return
-        if subs < self.config.wait_for_subscribers:
-            self.get_logger().warning(f"starting with {subs} subscriber(s) after {waited:.1f} s")
+        if not ready:
+            self.get_logger().warning(f"starting with {subs} subscriber(s), logger ready {self._logger_ready}, "
+                                      f"after {waited:.1f} s")
         self._wait_timer.cancel()
         self.destroy_timer(self._wait_timer)
         self.running = True

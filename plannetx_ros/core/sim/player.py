@@ -23,7 +23,8 @@ class PlayerConfig:
     latest plan); rate_hz: 0 = 1 / t_d; plan_timeout_s [s, wall]: lockstep wait per try;
     plan_retries: re-publications of a step before the braking control is applied; min_step_period_s
     [s, wall]: lockstep pacing (0 = as fast as plans come); wait_for_subscribers: start once this many
-    subscribers see ``scenario/ego_state``; wait_for_planner_s: give up waiting after this (then start);
+    subscribers see ``scenario/ego_state``; wait_for_logger: also wait until the logger reports every
+    recorded topic connected; wait_for_planner_s: give up waiting after this (then start);
     start_time_s [s]: simulated time of step 0; exit_on_done: the process exits when the scenario ends.
     """
 
@@ -35,6 +36,7 @@ class PlayerConfig:
     plan_retries: int = 2
     min_step_period_s: float = 0.0
     wait_for_subscribers: int = 1
+    wait_for_logger: bool = False
     wait_for_planner_s: float = 30.0
     start_time_s: float = 0.0
     exit_on_done: bool = False

@@ -1,0 +1,94 @@
+"""A small in-process ROS client (private Context, own domain) used by demo-nodes and bench-ros."""
+from __future__ import annotations
+
+import os
+import threading
+from typing import Any, Callable, Optional
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.signals import SignalHandlerOptions
+
+
+class RosClient:
+    """A node in its own Context on ``domain_id``; ``spin_until(cond, timeout)`` spins until cond() is true."""
+
+    def __init__(self, domain_id: int, name: str = "plannetx_client") -> None:
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=int(domain_id), signal_handler_options=SignalHandlerOptions.NO)
+        self.node = Node(f"{name}_{os.getpid()}", context=self.ctx, start_parameter_services=False)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self._params: Optional[AsyncParameterClient] = None
+
+    def spin_until(self, cond: Callable[[], bool], timeout: float) -> bool:
+        import time
+
+        end = time.monotonic() + timeout
+        while not cond():
+            left = end - time.monotonic()
+            if left <= 0:
+                return False
+            self.executor.spin_once(timeout_sec=min(left, 0.05))
+        return True
+
+    def param_client(self, target: str = "/plannetx/planner", timeout: float = 20.0) -> AsyncParameterClient:
+        if self._params is None:
+            self._params = AsyncParameterClient(self.node, target)
+            if not self._params.wait_for_services(timeout_sec=timeout):
+                raise ValueError(f"no parameter services of {target} within {timeout:g} s")
+        return self._params
+
+    def set_planner(self, name: str, timeout: float = 20.0) -> tuple[bool, str]:
+        fut = self.param_client(timeout=timeout).set_parameters([Parameter("planner", Parameter.Type.STRING, name)])
+        self.spin_until(fut.done, timeout)
+        if not fut.done():
+            raise ValueError("planner did not answer the parameter request")
+        r = fut.result().results[0]
+        return bool(r.successful), str(r.reason)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+class SwapAt(threading.Thread):
+    """Background thread: once ``/clock`` reaches ``t_swap_s`` (simulated), switch the planner to ``target``."""
+
+    def __init__(self, domain_id: int, t_swap_s: float, target: str, timeout: float = 60.0) -> None:
+        super().__init__(name="plannetx-swap", daemon=True)
+        self.domain_id, self.t_swap_s, self.target, self.timeout = domain_id, t_swap_s, target, timeout
+        self.result: Optional[tuple[bool, str]] = None
+        self.error: Optional[str] = None
+        self.clock_s = -1.0
+
+    def run(self) -> None:
+        from rosgraph_msgs.msg import Clock
+
+        from ..nodes._common import interface_qos
+
+        try:
+            client = RosClient(self.domain_id, "plannetx_swap")
+        except Exception as exc:  # noqa: BLE001
+            self.error = str(exc)
+            return
+        try:
+            def on_clock(msg: Any) -> None:
+                self.clock_s = msg.clock.sec + msg.clock.nanosec * 1e-9
+
+            client.node.create_subscription(Clock, "/clock", on_clock, interface_qos())
+            client.param_client(timeout=self.timeout)
+            if client.spin_until(lambda: self.clock_s >= self.t_swap_s - 1e-9, self.timeout):
+                self.result = client.set_planner(self.target, self.timeout)
+            else:
+                self.error = f"simulated time never reached {self.t_swap_s:g} s"
+        except Exception as exc:  # noqa: BLE001
+            self.error = str(exc)
+        finally:
+            client.close()

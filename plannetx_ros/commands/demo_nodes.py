@@ -1,0 +1,111 @@
+"""`plannetx-ros demo-nodes` (``make demo``): the three nodes in closed loop, as separate processes, on a
+few built-in scenarios. Per scenario an MPC run and a run that swaps the backend at runtime in the
+middle (mpc -> brake, and mpc -> plannetx when that backend is registered and loads); one bag per run
+in the output folder; the summary is read back from the bags (rosbags), never from memory.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import time
+from pathlib import Path
+
+DEFAULT_SCENARIOS = "braking_0,speed_limit_down_0,cut_in_1"
+
+
+def _loads(name: str) -> bool:
+    from ..core.planners import available_planners, make_planner
+
+    if name not in available_planners():
+        return False
+    try:
+        make_planner(name)
+        return True
+    except Exception as exc:  # noqa: BLE001 - report and leave it out
+        print(f"note: backend {name!r} is registered but does not load ({type(exc).__name__}: {exc}); left out")
+        return False
+
+
+def register(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", type=Path, default=Path("demo_out"), help="output folder (bags, logs, summary)")
+    p.add_argument("--scenarios", default=DEFAULT_SCENARIOS, help="comma-separated <kind>_<seed> names")
+    p.add_argument("--swap-to", default="auto", help="comma-separated swap targets (auto: brake, plus plannetx if it loads)")
+    p.add_argument("--step-period", type=float, default=0.03, help="lockstep pacing, wall s per step (so the swap lands mid-run)")
+    p.add_argument("--domain-id", type=int, default=int(os.environ.get("PLANNETX_DEMO_DOMAIN", "57")))
+    p.add_argument("--keep", action="store_true", help="keep an existing output folder's content")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..core.config import OcpConfig
+    from ..core.scenarios import parse_scenario
+    from ..offline import bag_info, compare_runs, run_summary
+    from ._ros_client import SwapAt
+    from .launch import run_loop
+
+    cfg = OcpConfig()
+    scenarios = [parse_scenario(s.strip(), None, cfg) for s in args.scenarios.split(",") if s.strip()]
+    targets = [t for t in args.swap_to.split(",") if t] if args.swap_to != "auto" else \
+        ["brake"] + (["plannetx"] if _loads("plannetx") else [])
+    out: Path = args.out
+    if out.exists() and not args.keep:
+        shutil.rmtree(out)
+    (out / "bags").mkdir(parents=True, exist_ok=True)
+    runs = []
+    t_start = time.monotonic()
+    for sc in scenarios:
+        plan = [("mpc", None)] + [("mpc", t) for t in targets]
+        for initial, target in plan:
+            label = f"{sc.name}__{initial}" + (f"_to_{target}" if target else "")
+            bag = out / "bags" / label
+            if bag.exists():
+                shutil.rmtree(bag)
+            t_swap = round(sc.duration_s / 2 / cfg.t_d) * cfg.t_d
+            swap = SwapAt(args.domain_id, t_swap, target) if target else None
+            t0 = time.monotonic()
+            rcs = run_loop(args.domain_id, sc.name, sc.seed, initial, bag, preload=[initial] + ([target] if target else []),
+                           extra={"scenario_player": {"min_step_period_s": args.step_period}},
+                           log_dir=out / "logs" / label, on_started=(lambda g, s=swap: s.start()) if swap else None,
+                           timeout=120.0)
+            if swap is not None:
+                swap.join(5.0)
+                if swap.error or not (swap.result and swap.result[0]):
+                    print(f"  swap to {target} failed: {swap.error or swap.result[1]}")
+            print(f"{label:45s} {time.monotonic() - t0:5.1f} s  exit {rcs}")
+            runs.append((sc.name, label, bag))
+    print(f"\n{len(runs)} runs in {time.monotonic() - t_start:.1f} s; bags in {out / 'bags'}\n")
+
+    # ---- summary, read back from the bags only
+    rows = []
+    ref = {}
+    for scen, label, bag in runs:
+        s = run_summary(bag)
+        info = bag_info(bag)
+        row = s.row()
+        row["run"] = label
+        row["messages"] = info.total
+        if label.endswith("__mpc"):
+            ref[scen] = s
+        elif scen in ref:
+            row.update({k: v for k, v in compare_runs(ref[scen], s).items() if k.startswith("rms")})
+        rows.append(row)
+    head = ["run", "steps", "plans", "backends", "switch_at_s", "collision", "min_gap_m", "max_speed_excess_mps",
+            "final_v_mps", "failed_plans", "timeouts", "rms_s", "rms_v", "rms_a"]
+    fmt = lambda v: (f"{v:.2f}" if isinstance(v, float) and math.isfinite(v) else str(v))  # noqa: E731
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        lines.append("| " + " | ".join(fmt(r.get(h, "-")) for h in head) + " |")
+    print("\n".join(lines))
+    print("\nmedian solve time per backend (ms, from planner/status in the bags):")
+    for r in rows:
+        print(f"  {r['run']:45s} " + ", ".join(f"{b}: {v:.3f}" for b, v in r["median_solve_ms"].items()))
+    print("\nrms_*: RMS difference of the driven s [m], v [m/s], a [m/s^2] to the scenario's mpc run.")
+    (out / "summary.md").write_text("\n".join(lines) + "\n")
+    (out / "summary.json").write_text(json.dumps(rows, indent=2, default=str))
+    ok = all(r["done"] for r in rows)
+    if not ok:
+        print("some runs did not finish (see logs/)")
+    return 0 if ok else 1
