@@ -1,0 +1,153 @@
+"""The ROS-free closed loop, and the runtime pieces the planner node is built from."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from plannetx_ros.core import dynamics
+from plannetx_ros.core.config import OcpConfig
+from plannetx_ros.core.planners import available_planners, make_planner
+from plannetx_ros.core.scenarios import builtin_suite, make_scenario
+from plannetx_ros.core.sim import (BackendPool, ClosedLoopSim, InputBuffer, PlannerRuntimeConfig, run_closed_loop,
+                                   safety_distance)
+from plannetx_ros.core.sim.player import PlayerConfig, control_at
+from plannetx_ros.core.types import Plan, PlanStatus, SpeedLimit
+
+CFG = OcpConfig()
+
+
+class ConstantSnap:
+    """A 'planner' that always returns the same snap (to provoke collisions and violations)."""
+
+    name = "constant"
+
+    def __init__(self, u: float) -> None:
+        self.u, self.config = u, CFG
+
+    def plan(self, problem):
+        U = np.full(CFG.horizon, self.u)
+        return Plan(dynamics.rollout(problem.x0, U, CFG.t_d), U,
+                    PlanStatus(planner=self.name, success=True, solver_status="const", solve_time_s=0.0))
+
+    def reset(self):
+        pass
+
+
+def test_mpc_closed_loop_is_collision_free_and_respects_limits():
+    planner = make_planner("mpc", CFG)
+    for sc in builtin_suite(1):
+        res = run_closed_loop(sc, planner)
+        s = res.summary()
+        assert not res.collided, sc.name
+        assert s["max_speed_excess_mps"] == 0.0, sc.name
+        assert s["steps"] == sc.n_steps(CFG.t_d) == len(res.statuses)
+        assert res.ego.shape == (s["steps"] + 1, 4)
+
+
+def test_ego_follows_the_exact_dynamics_of_the_applied_controls():
+    res = run_closed_loop(make_scenario("speed_limit_up", 1), make_planner("mpc", CFG))
+    assert np.allclose(res.ego, dynamics.rollout(res.ego[0], res.controls, CFG.t_d), atol=1e-9)
+
+
+def test_collision_is_detected():
+    res = run_closed_loop(make_scenario("braking", 1), ConstantSnap(0.0), CFG)  # keeps its speed
+    assert res.collided and res.summary()["collision"]
+    first = next(e for e in res.events if e.kind == "collision")
+    assert first.value <= 0.0 and res.gaps[first.k] <= 0.0
+    assert res.count("safety_distance") > 0
+
+
+def test_speed_limit_and_box_violations_are_detected():
+    res = run_closed_loop(make_scenario("speed_limit_down", 2), ConstantSnap(0.0), CFG)  # keeps its speed
+    assert res.summary()["max_speed_excess_mps"] > 5.0 and not res.collided
+    res = run_closed_loop(make_scenario("speed_limit_up", 0), ConstantSnap(5.0), CFG)
+    assert res.count("box") > 0
+
+
+def test_safety_distance_formula():
+    assert safety_distance(CFG, 0.0, 0.0) == CFG.d_min
+    assert safety_distance(CFG, 20.0, 20.0) == pytest.approx(20.0 * CFG.t_brake)
+    assert safety_distance(CFG, 20.0, 10.0) == pytest.approx(300 / (2 * CFG.a_brake) + 20.0)
+
+
+def test_sim_rejects_bad_use():
+    sim = ClosedLoopSim(make_scenario("braking", 0), CFG)
+    with pytest.raises(ValueError, match="finite"):
+        sim.step(math.nan)
+    while not sim.done:
+        sim.step(0.0)
+    with pytest.raises(RuntimeError, match="finished"):
+        sim.step(0.0)
+    with pytest.raises(ValueError, match="substeps"):
+        ClosedLoopSim(make_scenario("braking", 0), CFG, substeps=0)
+
+
+def test_backend_pool_switch_and_failures():
+    pool = BackendPool(CFG, "mpc", preload=("brake",), background=False)
+    assert pool.built() == ("brake", "mpc") and pool.active()[0] == "mpc"
+    assert pool.switch("brake") == ("mpc", "brake") and pool.active()[0] == "brake" and pool.switches == 1
+    with pytest.raises(ValueError, match="valid planners: .*mpc"):
+        pool.ensure("bogus")
+
+    def broken(name, cfg):
+        raise RuntimeError("no weights")
+
+    with pytest.raises(ValueError, match="failed to load: RuntimeError: no weights"):
+        BackendPool(CFG, "mpc", factory=broken)
+
+
+def test_runtime_config_validation_names_the_field():
+    with pytest.raises(ValueError, match="planner: unknown planner 'x'; valid planners"):
+        PlannerRuntimeConfig(planner="x")
+    with pytest.raises(ValueError, match="stale_lead_policy"):
+        PlannerRuntimeConfig(stale_lead_policy="ignore")
+    with pytest.raises(ValueError, match="max_input_age_s"):
+        PlannerRuntimeConfig(max_input_age_s=-1.0)
+    with pytest.raises(ValueError, match="mode"):
+        PlayerConfig(mode="fast")
+    with pytest.raises(ValueError, match="scenario: unknown scenario"):
+        PlayerConfig(scenario="highway")
+    assert PlayerConfig(scenario="cut_in_3").make(CFG).name == "cut_in_3"
+    assert PlayerConfig(scenario="cut_in", seed=4).make(CFG).name == "cut_in_4"
+
+
+def test_input_buffer_policies():
+    x0 = np.array([0.0, 20.0, 0.0, 0.0])
+    lead = np.tile([50.0, 20.0, 0.0], (CFG.horizon + 1, 1))
+    buf = InputBuffer(CFG, PlannerRuntimeConfig())
+    d = buf.decide(x0, 10, now_s=0.0)
+    assert d.problem is not None and d.problem.lead is None and d.report["lead_input"] == "missing"
+    assert d.report["speed_limit_input"] == "missing" and d.problem.speed_limit.v_max_1 == CFG.v_max
+    buf.set_lead(lead, 0)
+    buf.set_limit(SpeedLimit(25.0, 25.0), received_s=0.0)
+    assert buf.ready_for(0) and not buf.ready_for(1)
+    d = buf.decide(x0, int(0.2e9), now_s=0.1)
+    assert d.report["lead_input"] == "ok" and d.problem.lead is not None and d.report["lead_age_s"] == pytest.approx(0.2)
+    d = buf.decide(x0, int(2e9), now_s=0.1)  # lead 2 s old > 0.5 s
+    assert d.problem is None and "stale" in d.reason and d.report["lead_input"] == "stale"
+    buf.runtime = PlannerRuntimeConfig(stale_lead_policy="drop")
+    assert buf.decide(x0, int(2e9), 0.1).problem.lead is None
+    buf.runtime = PlannerRuntimeConfig(stale_lead_policy="use")
+    assert buf.decide(x0, int(2e9), 0.1).problem.lead is not None
+    assert buf.decide(x0, 0, now_s=5.0).report["speed_limit_input"] == "stale"
+    buf.set_lead(lead[:5], 0)
+    with pytest.raises(ValueError, match="expected 31 points"):
+        buf.decide(x0, 0, 0.0)
+
+
+def test_control_at():
+    U = np.arange(30.0)
+    assert control_at(U, 0, int(0.4e9), 0.2) == 2.0
+    assert control_at(U, 0, int(7e9), 0.2) is None and control_at(None, None, 0, 0.2) is None
+
+
+def test_core_scenarios_and_sim_import_no_ros():
+    code = ("import sys; import plannetx_ros.core.scenarios, plannetx_ros.core.sim, plannetx_ros.core.sim.player; "
+            "bad = [m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosbags', 'mcap', 'trajectory_msgs', "
+            "'std_msgs', 'msg_adapters')]; print(bad); sys.exit(1 if bad else 0)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stdout + r.stderr
