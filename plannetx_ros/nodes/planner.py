@@ -129,7 +129,7 @@ class PlannerNode(Node):
     # ------------------------------------------------------------------ inputs
     def _reject(self, topic: str, exc: Exception, msg: Any) -> None:
         self.invalid_inputs += 1
-        self.last_invalid = f"{topic}: {exc}"
+        self.last_invalid = str(exc) if str(exc).startswith(topic) else f"{topic}: {exc}"
         now = time.monotonic()
         if now - self._warned.get(topic, -math.inf) > 1.0:  # throttled: once per second per topic
             self._warned[topic] = now
