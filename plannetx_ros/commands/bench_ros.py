@@ -1,0 +1,215 @@
+"""`plannetx-ros bench-ros latency|logger`: ROS figures for BENCHMARKS.md.
+
+latency: a planner process (console script, own domain); this process publishes lead prediction,
+speed limit and ego state at ``--rate`` Hz (inputs sampled from the paper's distribution, seeded) and
+measures wall time from publishing ``scenario/ego_state`` to receiving ``planner/plan``, per backend
+(switched with the ``planner`` parameter), against the backend's own solve_time_s from planner/status.
+
+logger: an mcap_logger process records 4 interface topics that this process publishes at ``--rate``
+messages/s in total for ``--duration`` s; after SIGINT the bag is read back with rosbags and compared
+with what was sent (loss) and the sustained rate (throughput).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def _q(a: list[float], q: float) -> float:
+    return float(np.quantile(np.asarray(a), q)) if a else float("nan")
+
+
+def latency(args: argparse.Namespace) -> dict[str, Any]:
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_msgs.msg import Float64MultiArray
+    from trajectory_msgs.msg import JointTrajectory
+
+    import msg_adapters as ma
+
+    from ..core.config import OcpConfig
+    from ..core.planners import available_planners
+    from ..core.sampling import sample_problem
+    from ..nodes._common import interface_qos
+    from ._ros_client import RosClient
+    from .launch import NodeGroup
+
+    cfg = OcpConfig()
+    names = [n for n in args.planners.split(",") if n] or [n for n in ("mpc", "brake", "mpc_casadi", "plannetx")
+                                                              if n in available_planners()]
+    rng = np.random.default_rng(args.seed)
+    problems = [sample_problem(rng, cfg)[0] for _ in range(args.count)]
+    group = NodeGroup(args.domain_id, log_dir=Path(args.log_dir) if args.log_dir else None)
+    client = RosClient(args.domain_id, "bench_latency")
+    q = interface_qos(10)
+    recv: dict[int, float] = {}
+    solve: dict[int, float] = {}
+    client.node.create_subscription(JointTrajectory, "/plannetx/planner/plan",
+                                    lambda m: recv.setdefault(ma.msg_stamp_ns(m), time.perf_counter()), q)
+
+    def on_status(m: Any) -> None:
+        v, stamp = ma.msg_to_status(m)
+        if v.get("event") == "plan":
+            solve[stamp] = float(v["solve_time_s"])
+
+    client.node.create_subscription(DiagnosticArray, "/plannetx/planner/status", on_status, q)
+    pub_ego = client.node.create_publisher(JointTrajectory, "/plannetx/scenario/ego_state", q)
+    pub_lead = client.node.create_publisher(JointTrajectory, "/plannetx/scenario/lead_prediction", q)
+    pub_lim = client.node.create_publisher(Float64MultiArray, "/plannetx/scenario/speed_limit", q)
+    results: dict[str, Any] = {}
+    try:
+        group.start("planner", {"planner": names[0], "preload_planners": names})
+        client.spin_until(lambda: pub_ego.get_subscription_count() > 0 and pub_lead.get_subscription_count() > 0, 60.0)
+        client.param_client(timeout=60.0)
+        stamp = 0
+        for name in names:
+            ok, reason = client.set_planner(name, timeout=120.0)
+            if not ok:
+                print(f"{name}: skipped ({reason})")
+                continue
+            period = 1.0 / args.rate
+            lat, st, over = [], [], []
+            t_next = time.perf_counter()
+            for i, prob in enumerate([problems[0]] * args.warmup + problems):
+                stamp += 20_000_000
+                pub_lead.publish(ma.lead_to_msg(prob.lead, stamp, cfg.t_d))
+                pub_lim.publish(ma.speed_limit_to_msg(prob.speed_limit))
+                t_pub = time.perf_counter()
+                pub_ego.publish(ma.state_to_msg(prob.x0, stamp))
+                client.spin_until(lambda: stamp in recv and stamp in solve, timeout=5.0)
+                if i >= args.warmup and stamp in recv:
+                    lat.append(recv[stamp] - t_pub)
+                    st.append(solve.get(stamp, float("nan")))
+                    over.append(lat[-1] - st[-1])
+                t_next += period
+                while time.perf_counter() < t_next:
+                    client.executor.spin_once(timeout_sec=max(0.0, t_next - time.perf_counter()))
+            lost = args.count - len(lat)
+            results[name] = {"n": len(lat), "lost": lost, "latency_median_ms": 1e3 * _q(lat, 0.5),
+                             "latency_p99_ms": 1e3 * _q(lat, 0.99), "solve_median_ms": 1e3 * _q(st, 0.5),
+                             "solve_p99_ms": 1e3 * _q(st, 0.99), "overhead_median_ms": 1e3 * _q(over, 0.5),
+                             "overhead_p99_ms": 1e3 * _q(over, 0.99),
+                             "p99_latency_minus_p99_solve_ms": 1e3 * (_q(lat, 0.99) - _q(st, 0.99))}
+            print(f"{name:12s} n={len(lat):4d} latency median {results[name]['latency_median_ms']:.3f} ms, "
+                  f"p99 {results[name]['latency_p99_ms']:.3f} ms | solve median {results[name]['solve_median_ms']:.3f} ms, "
+                  f"p99 {results[name]['solve_p99_ms']:.3f} ms | overhead (latency - own solve) median "
+                  f"{results[name]['overhead_median_ms']:.3f} ms, p99 {results[name]['overhead_p99_ms']:.3f} ms")
+    finally:
+        group.stop()
+        client.close()
+    return results
+
+
+def logger(args: argparse.Namespace) -> dict[str, Any]:
+    import tempfile
+
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_msgs.msg import Float64MultiArray
+    from trajectory_msgs.msg import JointTrajectory
+
+    import msg_adapters as ma
+
+    from ..core.config import OcpConfig
+    from ..core.planners import make_planner
+    from ..core.prediction import predict_lead
+    from ..core.types import PlanningProblem
+    from ..nodes._common import interface_qos
+    from ._ros_client import RosClient
+    from .launch import NodeGroup
+
+    cfg = OcpConfig()
+    bag = Path(args.bag) if args.bag else Path(tempfile.mkdtemp(prefix="plannetx_bench_")) / "bag"
+    lead = predict_lead(40.0, 20.0, -1.0, cfg.horizon, cfg.t_d, cfg.t_acc)
+    plan = make_planner("brake", cfg).plan(PlanningProblem(np.array([0.0, 20.0, 0.0, 0.0]), lead))
+    topics = {"/plannetx/scenario/ego_state": JointTrajectory, "/plannetx/scenario/lead_prediction": JointTrajectory,
+              "/plannetx/planner/plan": JointTrajectory, "/plannetx/planner/status": DiagnosticArray}
+    group = NodeGroup(args.domain_id, log_dir=Path(args.log_dir) if args.log_dir else None)
+    client = RosClient(args.domain_id, "bench_logger")
+    q = interface_qos(1000)
+    pubs = {t: client.node.create_publisher(c, t, q) for t, c in topics.items()}
+    sent = {t: 0 for t in topics}
+    try:
+        proc = group.start("mcap_logger", {"output": str(bag), "topics": list(topics), "status_period_s": 1.0})
+        if not client.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 60.0):
+            raise ValueError("logger did not subscribe")
+        names = list(topics)
+        period = 1.0 / args.rate
+        n_total = int(args.duration * args.rate)
+        t0 = time.perf_counter()
+        for i in range(n_total):
+            topic = names[i % len(names)]
+            stamp = i * 1_000_000
+            if topic.endswith("ego_state"):
+                msg = ma.state_to_msg([float(i), 20.0, 0.0, 0.0], stamp)
+            elif topic.endswith("lead_prediction"):
+                msg = ma.lead_to_msg(lead, stamp, cfg.t_d)
+            elif topic.endswith("plan"):
+                msg = ma.plan_to_msgs(plan, stamp, cfg.t_d)[0]
+            else:
+                msg = ma.status_to_msg(plan.status, stamp, "brake", {"plans": i})
+            pubs[topic].publish(msg)
+            sent[topic] += 1
+            t_next = t0 + (i + 1) * period
+            while True:
+                left = t_next - time.perf_counter()
+                if left <= 0:
+                    break
+                time.sleep(min(left, 0.0005))
+        t_send = time.perf_counter() - t0
+        # let the logger take everything queued, then stop it like a user would
+        client.spin_until(lambda: False, timeout=0.5)
+        proc.send_signal(signal.SIGINT)
+        proc.wait(60)
+    finally:
+        group.stop()
+        client.close()
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as r:
+        got = {c.topic: 0 for c in r.connections}
+        times = []
+        size = 0
+        for c, t, raw in r.messages():
+            got[c.topic] += 1
+            times.append(t)
+            size += len(raw)
+    span = (max(times) - min(times)) * 1e-9 if times else float("nan")
+    res = {"sent": sum(sent.values()), "recorded": sum(got.values()), "lost": sum(sent.values()) - sum(got.values()),
+           "per_topic": {t: {"sent": sent[t], "recorded": got.get(t, 0)} for t in topics},
+           "send_rate_hz": sum(sent.values()) / t_send, "recorded_rate_hz": sum(got.values()) / span,
+           "payload_mb": size / 1e6, "payload_mb_per_s": size / 1e6 / span, "bag": str(bag)}
+    print(f"sent {res['sent']} in {t_send:.1f} s ({res['send_rate_hz']:.0f} msg/s), recorded {res['recorded']}, "
+          f"lost {res['lost']}; recorded rate {res['recorded_rate_hz']:.0f} msg/s, {res['payload_mb_per_s']:.2f} MB/s")
+    return res
+
+
+def register(p: argparse.ArgumentParser) -> None:
+    sub = p.add_subparsers(dest="which", required=True)
+    a = sub.add_parser("latency", help="ego_state -> plan latency across processes, per backend")
+    a.add_argument("--planners", default="", help="comma-separated (default: mpc, brake, mpc_casadi, plannetx if registered)")
+    a.add_argument("--rate", type=float, default=50.0)
+    a.add_argument("--count", type=int, default=500, help="measured messages per backend")
+    a.add_argument("--warmup", type=int, default=20)
+    a.add_argument("--seed", type=int, default=0)
+    b = sub.add_parser("logger", help="logger loss and throughput")
+    b.add_argument("--rate", type=float, default=1000.0, help="messages/s in total across 4 topics")
+    b.add_argument("--duration", type=float, default=60.0)
+    b.add_argument("--bag", default="")
+    for x in (a, b):
+        x.add_argument("--domain-id", type=int, default=int(os.environ.get("PLANNETX_BENCH_DOMAIN", "58")))
+        x.add_argument("--json", default="", help="write the results to this file")
+        x.add_argument("--log-dir", default="")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    res = latency(args) if args.which == "latency" else logger(args)
+    if args.json:
+        Path(args.json).write_text(json.dumps(res, indent=2))
+    return 0
