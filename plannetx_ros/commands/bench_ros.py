@@ -50,6 +50,7 @@ def latency(args: argparse.Namespace) -> dict[str, Any]:
     q = interface_qos(10)
     recv: dict[int, float] = {}
     solve: dict[int, float] = {}
+    internal: dict[int, float] = {}
     client.node.create_subscription(JointTrajectory, "/plannetx/planner/plan",
                                     lambda m: recv.setdefault(ma.msg_stamp_ns(m), time.perf_counter()), q)
 
@@ -57,6 +58,7 @@ def latency(args: argparse.Namespace) -> dict[str, Any]:
         v, stamp = ma.msg_to_status(m)
         if v.get("event") == "plan":
             solve[stamp] = float(v["solve_time_s"])
+            internal[stamp] = float(v.get("latency_s", "nan"))
 
     client.node.create_subscription(DiagnosticArray, "/plannetx/planner/status", on_status, q)
     pub_ego = client.node.create_publisher(JointTrajectory, "/plannetx/scenario/ego_state", q)
@@ -74,7 +76,7 @@ def latency(args: argparse.Namespace) -> dict[str, Any]:
                 print(f"{name}: skipped ({reason})")
                 continue
             period = 1.0 / args.rate
-            lat, st, over = [], [], []
+            lat, st, over, inside = [], [], [], []
             t_next = time.perf_counter()
             for i, prob in enumerate([problems[0]] * args.warmup + problems):
                 stamp += 20_000_000
@@ -87,6 +89,7 @@ def latency(args: argparse.Namespace) -> dict[str, Any]:
                     lat.append(recv[stamp] - t_pub)
                     st.append(solve.get(stamp, float("nan")))
                     over.append(lat[-1] - st[-1])
+                    inside.append(internal.get(stamp, float("nan")))
                 t_next += period
                 while time.perf_counter() < t_next:
                     client.executor.spin_once(timeout_sec=max(0.0, t_next - time.perf_counter()))
@@ -95,11 +98,13 @@ def latency(args: argparse.Namespace) -> dict[str, Any]:
                              "latency_p99_ms": 1e3 * _q(lat, 0.99), "solve_median_ms": 1e3 * _q(st, 0.5),
                              "solve_p99_ms": 1e3 * _q(st, 0.99), "overhead_median_ms": 1e3 * _q(over, 0.5),
                              "overhead_p99_ms": 1e3 * _q(over, 0.99),
+                             "in_node_median_ms": 1e3 * _q(inside, 0.5), "in_node_p99_ms": 1e3 * _q(inside, 0.99),
                              "p99_latency_minus_p99_solve_ms": 1e3 * (_q(lat, 0.99) - _q(st, 0.99))}
             print(f"{name:12s} n={len(lat):4d} latency median {results[name]['latency_median_ms']:.3f} ms, "
                   f"p99 {results[name]['latency_p99_ms']:.3f} ms | solve median {results[name]['solve_median_ms']:.3f} ms, "
                   f"p99 {results[name]['solve_p99_ms']:.3f} ms | overhead (latency - own solve) median "
-                  f"{results[name]['overhead_median_ms']:.3f} ms, p99 {results[name]['overhead_p99_ms']:.3f} ms")
+                  f"{results[name]['overhead_median_ms']:.3f} ms, p99 {results[name]['overhead_p99_ms']:.3f} ms | in node "
+                  f"(ego received -> plan published) median {results[name]['in_node_median_ms']:.3f} ms")
     finally:
         group.stop()
         client.close()

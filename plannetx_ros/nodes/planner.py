@@ -11,6 +11,7 @@ reported in ``planner/status``; nothing is planned on them.
 from __future__ import annotations
 
 import math
+import os
 import time
 from typing import Any, Optional
 
@@ -224,7 +225,7 @@ class PlannerNode(Node):
 
 def main(args: Optional[list[str]] = None) -> int:
     """Console script ``planner`` (``ros2 run plannetx_ros planner``)."""
-    return run_main(PlannerNode, args, threads=3)
+    return run_main(PlannerNode, args, threads=int(os.environ.get("PLANNETX_PLANNER_THREADS", "3")))
 
 
 if __name__ == "__main__":
