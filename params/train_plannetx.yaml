@@ -5,7 +5,7 @@ train:
   train_data: data/expert/train
   val_data: data/expert/val
   test_data: data/expert/test
-  out: runs/plannetx
+  out: runs/plannetx_100k
   width: 256
   depth: 3
   # Look-ahead: lead [gap, v] at these later stages are added to the stage input (the paper's
@@ -14,7 +14,8 @@ train:
   lr: 0.001
   lr_final_factor: 0.01
   batch_size: 128
-  epochs: 45
+  epochs: 40
   seed: 0
+  max_val: 10000   # validate each epoch on the first 10000 of the 33333 (CPU budget)
   gamma: 0.98
   threads: 1

@@ -45,6 +45,56 @@ def prune_hidden(layers: list[tuple[np.ndarray, np.ndarray]], keep: float) -> li
     return out
 
 
+class NumpyEncoder:
+    """The PlanNetXEnc Transformer encoder in numpy (post-norm layers, ReLU feed-forward, no dropout),
+    about 5x faster than torch for one 30-token sequence. ``encode(x0, P) -> Z (N, emb)``."""
+
+    def __init__(self, model: PlanNetXEnc) -> None:
+        g = lambda t: t.detach().double().numpy().copy()  # noqa: E731
+        self.n = model.horizon
+        self.t = np.arange(self.n) * model.t_d
+        self.tok_scale, self.tok_offset = g(model.tok_scale), g(model.tok_offset)
+        self.w_emb, self.b_emb, self.pos = g(model.embed.weight).T, g(model.embed.bias), g(model.pos)
+        self.heads = model.heads
+        self.layers = []
+        for lay in model.encoder.layers:
+            if lay.norm_first or lay.activation_relu_or_gelu != 1:
+                raise ValueError("NumpyEncoder supports post-norm ReLU encoder layers only")
+            sa = lay.self_attn
+            self.layers.append((g(sa.in_proj_weight).T, g(sa.in_proj_bias), g(sa.out_proj.weight).T,
+                                g(sa.out_proj.bias), g(lay.linear1.weight).T, g(lay.linear1.bias),
+                                g(lay.linear2.weight).T, g(lay.linear2.bias), g(lay.norm1.weight),
+                                g(lay.norm1.bias), lay.norm1.eps, g(lay.norm2.weight), g(lay.norm2.bias),
+                                lay.norm2.eps))
+
+    @staticmethod
+    def _ln(x: np.ndarray, w: np.ndarray, b: np.ndarray, eps: float) -> np.ndarray:
+        mu = x.mean(axis=1, keepdims=True)
+        xc = x - mu
+        return xc / np.sqrt((xc * xc).mean(axis=1, keepdims=True) + eps) * w + b
+
+    def encode(self, x0: np.ndarray, P: np.ndarray) -> np.ndarray:
+        n, s0 = self.n, float(x0[0])
+        p = P[:n]
+        tok = np.column_stack([p[:, 0] - s0, p[:, 1:5], np.clip(p[:, 5] - s0, D_CHANGE_MIN, D_CHANGE_MAX), self.t])
+        x = (tok * self.tok_scale + self.tok_offset) @ self.w_emb + self.b_emb + self.pos
+        e = x.shape[1]
+        h, dh = self.heads, e // self.heads
+        for (w_in, b_in, w_o, b_o, w1, b1, w2, b2, n1w, n1b, n1e, n2w, n2b, n2e) in self.layers:
+            qkv = x @ w_in + b_in                                        # (n, 3e)
+            q = qkv[:, :e].reshape(n, h, dh).transpose(1, 0, 2)          # (h, n, dh)
+            k = qkv[:, e:2 * e].reshape(n, h, dh).transpose(1, 2, 0)     # (h, dh, n)
+            v = qkv[:, 2 * e:].reshape(n, h, dh).transpose(1, 0, 2)
+            a = (q @ k) * (1.0 / np.sqrt(dh))
+            a = np.exp(a - a.max(axis=2, keepdims=True))
+            a /= a.sum(axis=2, keepdims=True)
+            att = (a @ v).transpose(1, 0, 2).reshape(n, e) @ w_o + b_o
+            x = self._ln(x + att, n1w, n1b, n1e)
+            ff = np.maximum(x @ w1 + b1, 0.0) @ w2 + b2
+            x = self._ln(x + ff, n2w, n2b, n2e)
+        return x
+
+
 _C_SOURCE = r"""
 /* Fused PlanNetX roll-out: n steps of h = relu(pre_k + Wx^T f(x_k)); hidden ReLU layers; u = w.h + b;
    x_{k+1} = A x_k + B u. Weights float32 row-major, states float64. Built by compress._native(). */
@@ -135,7 +185,7 @@ def _native():
 
 
 class FastPlanNetX:
-    """Fused roll-out of a trained PlanNetX / PlanNetXEnc (the encoder runs once per plan in torch).
+    """Fused roll-out of a trained PlanNetX / PlanNetXEnc (the encoder runs once per plan, in numpy).
 
     ``dtype`` float32 (default: half the memory traffic) or float64 for the numpy path; ``native``
     (float32 only): run the per-step loop in the compiled C kernel (``_C_SOURCE``), falling back to
@@ -162,6 +212,7 @@ class FastPlanNetX:
         w1f = w1[:, :n_f] * fs            # acts on raw features
         c1 = b1 + w1[:, :n_f] @ fo
         self.w_z = w1[:, n_f:].T.astype(dtype) if isinstance(model, PlanNetXEnc) else None
+        self.encoder = NumpyEncoder(model) if isinstance(model, PlanNetXEnc) else None
         # raw features: 0 v, 1 a, 2 j, 3 gap, 4 v_lead, 5 a_lead, 6 v1, 7 v2, 8 d_change, 9 t, then look-ahead pairs
         look_gap = [n_f - 2 * n_look + 2 * i for i in range(n_look)]
         look_v = [c + 1 for c in look_gap]
@@ -209,9 +260,7 @@ class FastPlanNetX:
         """First-layer pre-activations of all parameter-only inputs (stages, H)."""
         pre = self._param_features(P, stages).astype(self.dtype) @ self.w_p + self.c1
         if self.w_z is not None:
-            with torch.inference_mode():
-                z = self.model.encode(torch.as_tensor(x0[None], dtype=torch.float32),
-                                      torch.as_tensor(P[None], dtype=torch.float32))[0].numpy()
+            z = self.encoder.encode(x0, P)
             pre += z[:stages].astype(self.dtype) @ self.w_z
         return pre
 
