@@ -94,15 +94,16 @@ def run(args: argparse.Namespace) -> int:
 
 def _ablation(cfg, problems, reps: int) -> dict:
     """PlanNetX inference variants on the same inputs: what each engineering step gained."""
+    import numpy as np
     import torch
 
-    from ..core.learning.dataset import problem_params
+    from ..core.learning.dataset import problem_params, solve_instances
     from ..core.learning.models import predict
     from ..core.planners import make_planner
 
     base = make_planner("plannetx", cfg)
     model = base.model
-    inputs = [(p.x0, problem_params(p, cfg)) for p in problems]
+    inputs = [(np.array(p.x0), problem_params(p, cfg)) for p in problems]
 
     def torch_autograd(xp):
         x0, P = xp
@@ -121,9 +122,17 @@ def _ablation(cfg, problems, reps: int) -> dict:
     for keep in (0.5, 0.25):
         pruned = make_planner("plannetx", cfg, engine="native", keep=keep)._fast
         variants[f"C kernel, l1-pruned keep {keep}"] = lambda xp, f=pruned: f.plan(*xp)
+    expert = solve_instances(cfg, 300, seed=4242)  # accuracy of each variant vs the MPC (crash-free instances)
     out = {}
     for label, fn in variants.items():
         out[label] = _stats([_min_time(fn, xp, reps) for xp in inputs])
-        print(f"ablation {label:24s} planning p95 {out[label]['p95_ms']:.3f} ms (median {out[label]['median_ms']:.3f})",
-              flush=True)
+        if label.startswith("torch"):
+            with torch.inference_mode():
+                X = predict(model, torch.as_tensor(expert.x0, dtype=torch.float32),
+                            torch.as_tensor(expert.P, dtype=torch.float32))[0].double().numpy()
+        else:
+            X = np.stack([fn((expert.x0[i], expert.P[i]))[0] for i in range(len(expert))])
+        out[label]["traj_mse_300"] = float(np.mean((X[:, 1:] - expert.X[:, 1:]) ** 2))
+        print(f"ablation {label:34s} planning p95 {out[label]['p95_ms']:.3f} ms (median {out[label]['median_ms']:.3f})"
+              f"  traj MSE on 300 fresh instances {out[label]['traj_mse_300']:.4f}", flush=True)
     return out
