@@ -25,6 +25,8 @@ def register(p: argparse.ArgumentParser) -> None:
     m.add_argument("--planner", default="mpc", help="registered MPC backend to time (default mpc)")
     m.add_argument("--mode", choices=["global", "local"], default="global", help="mpc mode (default global)")
     m.add_argument("--config", default=None, help="OcpConfig YAML (default: built-in defaults = params/ocp.yaml)")
+    m.add_argument("--overspeed", action="store_true",
+                   help="draw the initial speed up to v_max regardless of the current limit (harder instances)")
     m.add_argument("--json", default=None, help="also write the results to this JSON file")
     m.set_defaults(func=run_mpc)
     pl = sub.add_parser("planners", help="learned planners vs MPC (delegates to `bench-planners`)")
@@ -60,7 +62,7 @@ def run_mpc(args: argparse.Namespace) -> int:
     drawn = 0
     t_start = time.perf_counter()
     while len(rows) < args.instances:
-        problem, info = sample_problem(rng, cfg)
+        problem, info = sample_problem(rng, cfg, overspeed=args.overspeed)
         drawn += 1
         planner.reset()
         first = planner.plan(problem)
@@ -91,7 +93,7 @@ def run_mpc(args: argparse.Namespace) -> int:
     change = np.array([r["change"] for r in rows])
     result = {
         "date": _dt.date.today().isoformat(), "machine": platform.processor() or platform.machine(),
-        "planner": args.planner, "mode": args.mode, "instances": len(rows), "drawn": drawn,
+        "planner": args.planner, "mode": args.mode, "overspeed": args.overspeed, "instances": len(rows), "drawn": drawn,
         "rejected_crash": drawn - len(rows), "repeats": args.repeats, "seed": args.seed,
         "cold": _quantiles(cold), "warm": _quantiles(warm),
         "cold_change": _quantiles(cold[change]) if change.any() else None,

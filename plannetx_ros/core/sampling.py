@@ -1,6 +1,7 @@
 """Random planning problems from the paper's training distribution (used by benchmarks and datasets).
 
-Initial ego state uniform in the box constraints (s = 0); a lead ahead (gap uniform in
+Initial ego state uniform in the box constraints (s = 0; the current speed limit is part of the
+speed box, see ``overspeed``); a lead ahead (gap uniform in
 [d_min, 150] m, speed uniform in [v_min, v_max], acceleration uniform in [a_min, a_max]) predicted
 with the paper's forward prediction; with probability ``p_change`` a speed-limit change (second
 limit and its position ``s_change`` uniform in [5, 150] m), otherwise one limit; both limits
@@ -30,10 +31,18 @@ class SampleInfo:
 
 
 def sample_problem(rng: np.random.Generator, cfg: OcpConfig, p_change: float = 1 / 3,
-                   p_cutin: float = 1 / 3) -> tuple[PlanningProblem, SampleInfo]:
-    """One random problem and what was drawn. Deterministic for a given generator state."""
+                   p_cutin: float = 1 / 3, overspeed: bool = False) -> tuple[PlanningProblem, SampleInfo]:
+    """One random problem and what was drawn. Deterministic for a given generator state.
+
+    The speed limit in force at s = 0 is part of the instance's box, so by default the initial
+    speed is uniform in [v_min, min(v_max, v_max_1)]. ``overspeed=True`` draws it in
+    [v_min, v_max] regardless of the limit (instances that start up to 26 m/s too fast; the plan is
+    then the least-violating one).
+    """
     n, c = cfg.horizon, cfg
-    x0 = np.array([0.0, rng.uniform(c.v_min, c.v_max), rng.uniform(c.a_min, c.a_max),
+    v1 = rng.uniform(10.0, c.v_max)
+    v_top = c.v_max if overspeed else min(c.v_max, v1)
+    x0 = np.array([0.0, rng.uniform(c.v_min, v_top), rng.uniform(c.a_min, c.a_max),
                    rng.uniform(c.j_min, c.j_max)])
     gap = rng.uniform(c.d_min, 150.0)
     lead = predict_lead(gap, rng.uniform(c.v_min, c.v_max), rng.uniform(c.a_min, c.a_max), n, c.t_d, c.t_acc)
@@ -46,7 +55,6 @@ def sample_problem(rng: np.random.Generator, cfg: OcpConfig, p_change: float = 1
         other = predict_lead(s_new, rng.uniform(c.v_min, c.v_max), rng.uniform(c.a_min, c.a_max),
                              n - k_c, c.t_d, c.t_acc)
         lead[k_c:] = other
-    v1 = rng.uniform(10.0, c.v_max)
     has_change = rng.uniform() < p_change
     if has_change:
         limit = (v1, rng.uniform(10.0, c.v_max), rng.uniform(5.0, 150.0))

@@ -313,6 +313,10 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
             double g1 = 2.0 * p.wd * e[8], g2 = 2.0 * p.waN * e[9];
             if (g1 > fscale) fscale = g1;
             if (g2 > fscale) fscale = g2;
+            /* multipliers of the constraint rows (not the sigma >= 0 rows, which sit near rho) */
+            const double *l = L + NR * (k - 1);
+            for (int m = 0; m < NB; ++m) if (l[m] > fscale) fscale = l[m];
+            for (int i = 16; i < NR; ++i) if (l[i] > fscale) fscale = l[i];
         }
         if (stat <= tol * fscale && prim <= tol && mu <= 0.1 * tol * fscale) { status = 0; break; }
         if (it == max_iter) { status = last_loose ? 3 : 1; break; }
