@@ -11,7 +11,7 @@ train:
   lr: 0.001
   lr_final_factor: 0.01
   batch_size: 128
-  epochs: 20
+  epochs: 12
   seed: 0
   max_val: 10000   # validate each epoch on the first 10000 of the 33333 (CPU budget)
   gamma: 0.98

@@ -12,7 +12,7 @@ train:
   lr: 0.001
   lr_final_factor: 0.01
   batch_size: 128
-  epochs: 15
+  epochs: 8
   seed: 0
   max_val: 10000   # validate each epoch on the first 10000 of the 33333 (CPU budget)
   gamma: 0.98
