@@ -84,6 +84,11 @@ class SwapAt(threading.Thread):
 
             client.node.create_subscription(Clock, "/clock", on_clock, interface_qos())
             client.param_client(timeout=self.timeout)
+            # Subscribing to the ego state only now lets the player (wait_for_subscribers) start after
+            # this thread is ready to swap.
+            from trajectory_msgs.msg import JointTrajectory
+            client.node.create_subscription(JointTrajectory, "/plannetx/scenario/ego_state", lambda m: None,
+                                            interface_qos())
             if client.spin_until(lambda: self.clock_s >= self.t_swap_s - 1e-9, self.timeout):
                 self.result = client.set_planner(self.target, self.timeout)
             else:

@@ -67,13 +67,15 @@ def run(args: argparse.Namespace) -> int:
             swap = SwapAt(args.domain_id, t_swap, target) if target else None
             t0 = time.monotonic()
             rcs = run_loop(args.domain_id, sc.name, sc.seed, initial, bag, preload=[initial] + ([target] if target else []),
-                           extra={"scenario_player": {"min_step_period_s": args.step_period}},
+                           extra={"scenario_player": {"min_step_period_s": args.step_period,
+                                                      **({"wait_for_subscribers": 3} if swap else {})}},
                            log_dir=out / "logs" / label, on_started=(lambda g, s=swap: s.start()) if swap else None,
                            timeout=120.0)
             if swap is not None:
                 swap.join(5.0)
                 if swap.error or not (swap.result and swap.result[0]):
-                    print(f"  swap to {target} failed: {swap.error or swap.result[1]}")
+                    why = swap.error or (swap.result[1] if swap.result else "the scenario ended first")
+                    print(f"  swap to {target} failed: {why}")
             print(f"{label:45s} {time.monotonic() - t0:5.1f} s  exit {rcs}")
             runs.append((sc.name, label, bag))
     print(f"\n{len(runs)} runs in {time.monotonic() - t_start:.1f} s; bags in {out / 'bags'}\n")
