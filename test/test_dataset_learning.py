@@ -57,3 +57,17 @@ def test_dataset_config_validation():
         ds.DatasetConfig(split="holdout")
     with pytest.raises(ValueError, match="shard_size"):
         ds.DatasetConfig(shard_size=0)
+
+
+def test_parallel_workers_give_the_same_data(tmp_path):
+    cfg = OcpConfig()
+    ds.generate(tmp_path / "w2", cfg, ds.DatasetConfig(split="val", n_samples=12, shard_size=6, seed=5, workers=2))
+    ds.generate(tmp_path / "w1", cfg, ds.DatasetConfig(split="val", n_samples=12, shard_size=6, seed=5, workers=1))
+    np.testing.assert_array_equal(ds.load(tmp_path / "w2").U, ds.load(tmp_path / "w1").U)
+
+
+def test_sampler_options_are_part_of_the_identity(tmp_path):
+    _gen(tmp_path / "f", n=8)
+    with pytest.raises(ValueError, match="overspeed"):
+        ds.generate(tmp_path / "f", OcpConfig(), ds.DatasetConfig(split="train", n_samples=8, shard_size=8, seed=3,
+                                                                  overspeed=True))

@@ -62,7 +62,14 @@ def test_dataset_train_resume_evaluate(tmp_path, capsys):
 
 
 def test_learned_backends_registered_lazily():
+    import subprocess
+    import sys
+
     assert set(BACKENDS) <= set(available_planners())
+    code = ("import sys, plannetx_ros.core.planners as p; assert 'plannetx' in p.available_planners(); "
+            "print('torch' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"  # the registry names learned backends without importing torch
 
 
 def _shipped(backend):

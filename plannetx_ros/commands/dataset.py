@@ -16,6 +16,8 @@ def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--shard-size", type=int, default=2000, help="instances per shard (resume granularity)")
     p.add_argument("--seed", type=int, default=0, help="base seed (each split and shard derives its own)")
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--overspeed", action="store_true",
+                   help="initial speed up to v_max regardless of the current limit (sampling.py)")
     p.set_defaults(func=run)
 
 
@@ -44,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"OcpConfig hash {cfg.config_hash()}, seed {args.seed}, {args.workers} worker(s)")
     for split in splits:
         dcfg = DatasetConfig(split=split, n_samples=sizes[split], shard_size=args.shard_size,
-                             seed=args.seed, workers=args.workers)
+                             seed=args.seed, workers=args.workers, overspeed=args.overspeed)
         t0 = time.perf_counter()
         stats = generate(Path(args.out) / split, cfg, dcfg, progress=lambda i, s=split: _bar(i, s))
         print()

@@ -50,7 +50,8 @@ class DatasetConfig:
     """How to generate one split.
 
     split: one of ``SPLITS``; n_samples: accepted instances wanted; shard_size: instances per shard;
-    seed: base seed; workers: processes (1 = in-process); p_change / p_cutin: the paper's 1/3.
+    seed: base seed; workers: processes (1 = in-process); p_change / p_cutin: the paper's 1/3;
+    overspeed: initial speed uniform up to v_max regardless of the current limit (see sampling.py).
     """
 
     split: str = "train"
@@ -60,8 +61,11 @@ class DatasetConfig:
     workers: int = 1
     p_change: float = 1.0 / 3.0
     p_cutin: float = 1.0 / 3.0
+    overspeed: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.overspeed, bool):
+            raise ValueError(f"DatasetConfig.overspeed must be a bool, got {self.overspeed!r}")
         if self.split not in SPLITS:
             raise ValueError(f"DatasetConfig.split must be one of {SPLITS}, got {self.split!r}")
         for name in ("n_samples", "shard_size", "workers"):
@@ -125,7 +129,7 @@ def _solve_shard(args: tuple) -> dict:
     tried = rejected_crash = rejected_fail = 0
     t0 = time.perf_counter()
     while len(out["x0"]) < want:
-        problem, info = sample_problem(rng, cfg, dcfg.p_change, dcfg.p_cutin)
+        problem, info = sample_problem(rng, cfg, dcfg.p_change, dcfg.p_cutin, overspeed=dcfg.overspeed)
         tried += 1
         plan = mpc.plan(problem)
         st = plan.status
@@ -154,10 +158,21 @@ def _solve_shard(args: tuple) -> dict:
             "rejected_fail": rejected_fail, "wall_s": time.perf_counter() - t0}
 
 
+def sampler_fingerprint() -> str:
+    """Hash of the sampler's source: a changed distribution (or draw order) is a different dataset."""
+    import hashlib
+    import inspect
+
+    from .. import sampling
+
+    return hashlib.sha256(inspect.getsource(sampling).encode()).hexdigest()[:16]
+
+
 def _manifest(cfg: OcpConfig, dcfg: DatasetConfig) -> dict:
     return {"format_version": FORMAT_VERSION, "split": dcfg.split, "seed": dcfg.seed,
             "n_samples": dcfg.n_samples, "shard_size": dcfg.shard_size, "p_change": dcfg.p_change,
-            "p_cutin": dcfg.p_cutin, "ocp_config": cfg.to_dict(), "ocp_config_hash": cfg.config_hash()}
+            "p_cutin": dcfg.p_cutin, "overspeed": dcfg.overspeed, "sampler": sampler_fingerprint(),
+            "ocp_config": cfg.to_dict(), "ocp_config_hash": cfg.config_hash()}
 
 
 def _check_manifest(path: Path, want: dict) -> None:
@@ -167,7 +182,10 @@ def _check_manifest(path: Path, want: dict) -> None:
         raise ValueError(f"{path.parent}: dataset was made for OcpConfig hash {have.get('ocp_config_hash')}, "
                          f"not {want['ocp_config_hash']}; use another output folder (shards of different "
                          "OcpConfigs are never mixed)")
-    for key in ("split", "seed", "shard_size", "p_change", "p_cutin"):
+    for key in ("split", "seed", "shard_size", "p_change", "p_cutin", "overspeed", "sampler"):
+        if key in ("overspeed", "sampler") and key not in have:
+            raise ValueError(f"{path.parent}: existing dataset predates the sampler fingerprint; its shards "
+                             "cannot be resumed safely with this code; use another output folder")
         if have.get(key) != want[key]:
             raise ValueError(f"{path.parent}: existing dataset has {key}={have.get(key)!r}, requested "
                              f"{want[key]!r}; use another output folder or the same options to resume")
