@@ -4,4 +4,10 @@ The mathematics lives in :mod:`plannetx_ros.core` (ROS-free); nodes, bag tools a
 depend on it, never the reverse.
 """
 
+import os as _os
+
+# The planners are single-threaded; OpenBLAS worker threads that spin after every small numpy
+# call steal the second core of small machines (measured here). Respect an explicit setting.
+_os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 __version__ = "0.1.0"

@@ -121,3 +121,12 @@ def test_core_sources_have_no_ros_imports():
     pat = re.compile(r"^\s*(import|from)\s+(rclpy|[a-z_]+_msgs|rosbags|mcap)\b", re.M)
     hits = [str(p) for p in (ROOT / "plannetx_ros" / "core").rglob("*.py") if pat.search(p.read_text())]
     assert hits == []
+
+
+def test_native_solver_keeps_ieee_subnormals():
+    """Loading our C code must not switch the process to flush-to-zero (as -ffast-math builds do)."""
+    from plannetx_ros.core.planners import _native
+
+    _native.load()
+    tiny = np.float64(2.2250738585072014e-308)   # smallest normal
+    assert tiny / 4 > 0.0

@@ -175,7 +175,11 @@ def test_unavoidable_collision_gives_least_violating_plan(mpc):
     assert not plan.status.success and not plan.status.fallback_used
     assert plan.status.max_slack > 1.0 and "safety distance" in plan.status.message
     assert np.all(np.isfinite(plan.states))
-    assert plan.states[3, 2] < -3.0          # it brakes as hard as the jerk bound allows
+    # it brakes as hard as the jerk bound allows (a_3 = -2.0 from a_0 = 0 with j >= -4), and the hard
+    # rows stay hard: the quadratic distance slack is never traded for a jerk or speed violation
+    assert plan.states[3, 2] <= -2.0 + 1e-6
+    assert plan.states[1:, 3].min() >= CFG.j_min - 1e-6 and plan.states[1:, 1].min() >= CFG.v_min - 1e-6
+    assert plan.status.max_violation <= 1e-6
 
 
 def test_solver_failure_returns_safe_braking_plan():

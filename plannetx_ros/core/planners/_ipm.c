@@ -121,7 +121,8 @@ static inline double ehess(const prob_t *p, int q) {
 int plx_solve(int N, const double *A, const double *B, const double *x0,
               const double *wa, const double *wj, const double *wu, const double *ws,
               const double *scal, int max_iter, const double *bnd, int has_lead, const double *lead,
-              int warm, double *U, double *E, double *T, double *L, double *X, double *info) {
+              int warm, double *U, double *E, double *T, double *L, double *X, double *info,
+              double *work, unsigned char *actbuf) {
     prob_t p = {N, A, B, x0, wa, wj, wu, ws, scal[0], scal[1], scal[2], scal[3], scal[4], scal[5],
                 bnd, has_lead, lead, NULL};
     const double tol = scal[6];
@@ -130,9 +131,13 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
     const int nrow = N * NR;
     /* workspace */
     size_t nd = (size_t)nrow * 6 + (size_t)N * (16 + 4 + 4 + 3) + (size_t)(N + 1) * (16 + 4 + 8) + (size_t)N * NE * 3 + 64;
-    double *ws_mem = (double *)calloc(nd, sizeof(double));
-    unsigned char *act = (unsigned char *)calloc((size_t)nrow, 1);
-    if (!ws_mem || !act) { free(ws_mem); free(act); return 2; }
+    /* keep in sync with plx_work_size() below */
+    /* caller-owned workspace (plx_work_size doubles, N * NR bytes) avoids an allocation per solve */
+    double *ws_mem = work;
+    unsigned char *act = actbuf;
+    if (!ws_mem || !act) return 2;
+    memset(ws_mem, 0, nd * sizeof(double));
+    memset(act, 0, (size_t)nrow);
     p.act = act;
     double *C = ws_mem;            /* row values */
     double *W = C + nrow;          /* lam / t */
@@ -530,7 +535,10 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
     info[4] = mu;
     info[5] = max_zeta;
     info[6] = max_sigma;
-    free(ws_mem);
-    free(act);
     return status;
+}
+
+/* Doubles of workspace plx_solve needs for horizon N. */
+long plx_work_size(int N) {
+    return (long)N * NR * 6 + (long)N * (16 + 4 + 4 + 3) + (long)(N + 1) * (16 + 4 + 8) + (long)N * NE * 3 + 64;
 }

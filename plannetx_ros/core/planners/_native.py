@@ -84,6 +84,9 @@ def load() -> ctypes.CDLL:
             dp = ctypes.POINTER(ctypes.c_double)
             lib.plx_solve.restype = ctypes.c_int
             lib.plx_solve.argtypes = [ctypes.c_int, dp, dp, dp, dp, dp, dp, dp, dp, ctypes.c_int, dp,
-                                      ctypes.c_int, dp, ctypes.c_int, dp, dp, dp, dp, dp, dp]
+                                      ctypes.c_int, dp, ctypes.c_int, dp, dp, dp, dp, dp, dp, dp,
+                                      ctypes.POINTER(ctypes.c_ubyte)]
+            lib.plx_work_size.restype = ctypes.c_long
+            lib.plx_work_size.argtypes = [ctypes.c_int]
             _LIB = lib
         return _LIB

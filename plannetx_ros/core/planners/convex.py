@@ -49,6 +49,7 @@ class ConvexResult:
     max_zeta: float      # largest safety-distance slack [m]
     max_sigma: float     # largest exact-penalty slack (hard-row violation)
     warm: Optional[tuple] = None  # (U, E, T, L) for warm-starting a related solve
+    penalty: float = 0.0          # exact-penalty weight the solution was obtained with
 
     @property
     def ok(self) -> bool:
@@ -58,7 +59,7 @@ class ConvexResult:
 class ConvexOcp:
     """Builds everything that does not change between solves once (matrices, weights, buffers)."""
 
-    def __init__(self, cfg: OcpConfig, engine: str = "ipm", exact_penalty: float = 1e6,
+    def __init__(self, cfg: OcpConfig, engine: str = "ipm", exact_penalty: float = 1e8,
                  tol: float = 1e-8, max_iter: int = 200, mu0: float = 1.0, lam_dist0: float = 0.0) -> None:
         if engine not in ("ipm", "casadi"):
             raise ValueError(f"engine must be one of 'ipm', 'casadi', got {engine!r}")
@@ -109,12 +110,15 @@ class ConvexOcp:
         self._L = np.zeros(n * N_ROWS)
         self._X = np.zeros((n + 1, 4))
         self._info = np.zeros(8)
+        self._work = np.zeros(int(self._lib.plx_work_size(n)))
+        self._act = np.zeros(n * N_ROWS, dtype=np.uint8)
         dp = ctypes.POINTER(ctypes.c_double)
         ptr = lambda a: a.ctypes.data_as(dp)  # noqa: E731  (pointers cached: buffers live as long as self)
         self._args_static = [ptr(self._Am), ptr(self._Bv), ptr(self._x0), ptr(self.wa), ptr(self.wj),
                              ptr(self.wu), ptr(self.ws), ptr(self.scal)]
         self._p_bnd, self._p_lead = ptr(self._bnd), ptr(self._lead)
-        self._p_out = [ptr(self._U), ptr(self._E), ptr(self._T), ptr(self._L), ptr(self._X), ptr(self._info)]
+        self._p_out = [ptr(self._U), ptr(self._E), ptr(self._T), ptr(self._L), ptr(self._X), ptr(self._info),
+                       ptr(self._work), self._act.ctypes.data_as(ctypes.POINTER(ctypes.c_ubyte))]
 
     def solve(self, x0: np.ndarray, bounds: np.ndarray, lead: Optional[np.ndarray],
               warm: Optional[tuple] = None) -> ConvexResult:
@@ -130,12 +134,27 @@ class ConvexOcp:
             self._U[:], self._E[:], self._T[:], self._L[:] = warm
         st = self._lib.plx_solve(self.n, *self._args_static, self.max_iter, self._p_bnd, int(has_lead),
                                  self._p_lead, int(warm is not None), *self._p_out)
+        rho = self.rho
+        if st in (1, 2) and warm is not None:  # a misleading warm start: retry cold
+            st = self._lib.plx_solve(self.n, *self._args_static, self.max_iter, self._p_bnd, int(has_lead),
+                                     self._p_lead, 0, *self._p_out)
+        while st in (1, 2) and rho > 1e4 * (1 + 1e-9):
+            # Rare: multipliers near rho (an exact penalty of 1e8 on a start far beyond a bound)
+            # exhaust double precision. Retry with a smaller penalty; the caller reports it.
+            rho /= 100.0
+            self.scal[2] = rho
+            try:
+                st = self._lib.plx_solve(self.n, *self._args_static, self.max_iter, self._p_bnd, int(has_lead),
+                                         self._p_lead, 0, *self._p_out)
+            finally:
+                self.scal[2] = self.rho
         info = self._info
         return ConvexResult(status=int(st), X=self._X.copy(), U=self._U.copy(), objective=float(info[0]),
                             iterations=int(info[1]), stationarity=float(info[2]),
                             primal_residual=float(info[3]), max_zeta=float(info[5]),
                             max_sigma=float(info[6]),
-                            warm=(self._U.copy(), self._E.copy(), self._T.copy(), self._L.copy()))
+                            warm=(self._U.copy(), self._E.copy(), self._T.copy(), self._L.copy()),
+                            penalty=rho)
 
     # ------------------------------------------------------------------ casadi engine
     def _init_casadi(self) -> None:
@@ -217,7 +236,7 @@ class ConvexOcp:
         Z = w[4 * (n + 1) + n:4 * (n + 1) + 2 * n]
         S = w[4 * (n + 1) + 2 * n + 1:]
         ok = bool(stats.get("success", False))
-        return ConvexResult(status=0 if ok else 2, X=X, U=U, objective=float(sol["f"]),
+        return ConvexResult(status=0 if ok else 2, X=X, U=U, objective=float(sol["f"]), penalty=self.rho,
                             iterations=int(stats.get("iter_count", 0)), stationarity=float("nan"),
                             primal_residual=float("nan"), max_zeta=float(Z.max(initial=0.0) if lead is not None else 0.0),
                             max_sigma=float(S.max(initial=0.0)))
