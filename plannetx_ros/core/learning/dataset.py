@@ -126,7 +126,7 @@ def _solve_shard(args: tuple) -> dict:
     want = dcfg.shard_count(index)
     n = cfg.horizon
     out = {k: [] for k in SHARD_KEYS}
-    tried = rejected_crash = rejected_fail = 0
+    tried = rejected_crash = rejected_fail = rejected_infeasible = 0
     t0 = time.perf_counter()
     while len(out["x0"]) < want:
         problem, info = sample_problem(rng, cfg, dcfg.p_change, dcfg.p_cutin, overspeed=dcfg.overspeed)
@@ -136,8 +136,11 @@ def _solve_shard(args: tuple) -> dict:
         if st.fallback_used or not np.all(np.isfinite(plan.states)):
             rejected_fail += 1
             continue
-        if not is_crash_free(st.max_slack) or not st.success:
-            rejected_crash += 1
+        if not is_crash_free(st.max_slack):
+            rejected_crash += 1  # the paper's filter: a crash is unavoidable
+            continue
+        if not st.success:
+            rejected_infeasible += 1  # e.g. a start beyond a hard bound (least-violating plan only)
             continue
         out["x0"].append(problem.x0)
         out["P"].append(problem_params(problem, cfg))
@@ -155,7 +158,8 @@ def _solve_shard(args: tuple) -> dict:
     arrays["T"] = np.arange(n) * cfg.t_d
     arrays["x0"] = arrays["x0"].astype(np.float64)
     return {"index": index, "arrays": arrays, "tried": tried, "rejected_crash": rejected_crash,
-            "rejected_fail": rejected_fail, "wall_s": time.perf_counter() - t0}
+            "rejected_fail": rejected_fail, "rejected_infeasible": rejected_infeasible,
+            "wall_s": time.perf_counter() - t0}
 
 
 def sampler_fingerprint() -> str:
@@ -216,7 +220,7 @@ def generate(out_dir: str | Path, cfg: OcpConfig, dcfg: DatasetConfig,
         log.info("%s: %d of %d shards already complete, resuming", out, skipped, dcfg.n_shards)
     split_id = SPLITS.index(dcfg.split)
     jobs = [(cfg.to_dict(), dataclasses.asdict(dcfg), split_id, i) for i in todo]
-    stats = {"generated": 0, "tried": 0, "rejected_crash": 0, "rejected_fail": 0}
+    stats = {"generated": 0, "tried": 0, "rejected_crash": 0, "rejected_fail": 0, "rejected_infeasible": 0}
     t0 = time.perf_counter()
 
     def _store(res: dict) -> None:
@@ -225,6 +229,7 @@ def generate(out_dir: str | Path, cfg: OcpConfig, dcfg: DatasetConfig,
         arrays["tried"] = np.array(res["tried"])
         arrays["rejected_crash"] = np.array(res["rejected_crash"])
         arrays["rejected_fail"] = np.array(res["rejected_fail"])
+        arrays["rejected_infeasible"] = np.array(res["rejected_infeasible"])
         path = out / f"shard_{res['index']:05d}.npz"
         tmp_path = out / f".shard_{res['index']:05d}.tmp.npz"
         np.savez_compressed(tmp_path, **arrays)
@@ -253,6 +258,7 @@ def generate(out_dir: str | Path, cfg: OcpConfig, dcfg: DatasetConfig,
     wall = time.perf_counter() - t0
     return {"samples": dcfg.n_samples, "generated": stats["generated"], "tried": stats["tried"],
             "rejected_crash": stats["rejected_crash"], "rejected_fail": stats["rejected_fail"],
+            "rejected_infeasible": stats["rejected_infeasible"],
             "rejection_rate": 1.0 - stats["generated"] / max(stats["tried"], 1),
             "samples_per_s": stats["generated"] / max(wall, 1e-9), "wall_s": wall,
             "shards": dcfg.n_shards, "skipped_shards": skipped}
