@@ -120,3 +120,23 @@ def test_shipped_backend_safe_on_odd_inputs(backend):
         planner.plan(PlanningProblem(x0=[0, 10, 0, 0], lead=np.zeros((5, 3))))
     with pytest.raises(ValueError, match="problem"):
         planner.plan("not a problem")
+
+
+def test_fine_tune_from_checkpoint(tmp_path):
+    from plannetx_ros.core.learning.checkpoint import make_payload, save_checkpoint
+    from plannetx_ros.core.learning.models import PlanNetX
+    from plannetx_ros.core.learning.train import TrainConfig, train
+
+    data = ds.solve_instances(CFG, 16, seed=8)
+    torch.manual_seed(0)
+    init = PlanNetX(CFG, 16, 1)
+    path = save_checkpoint(tmp_path / "init.pt", make_payload(init, "plannetx", CFG))
+    out = train(TrainConfig(model="plannetx", width=16, depth=1, epochs=1, lr=1e-9, init_from=str(path),
+                            out=str(tmp_path / "ft")), CFG, data, data)
+    assert out["best_epoch"] == 1
+    tuned = torch.load(tmp_path / "ft" / "last.pt", weights_only=False)["model"]
+    for k, v in init.state_dict().items():
+        torch.testing.assert_close(tuned[k], v, atol=1e-6, rtol=0)
+    with pytest.raises(ValueError, match="init_from"):
+        train(TrainConfig(model="plannetx", width=32, depth=1, epochs=1, init_from=str(path),
+                          out=str(tmp_path / "ft2")), CFG, data, data)

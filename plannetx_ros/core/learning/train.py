@@ -45,7 +45,8 @@ class TrainConfig:
     model: backend name; width/depth: policy MLP; emb/heads/layers: encoder (plannetx_enc);
     lr: Adam learning rate, cosine-annealed to lr * lr_final_factor over ``epochs``;
     batch_size; epochs; seed; max_train/max_val: use at most that many instances (0 = all);
-    lookahead: PlanNetX look-ahead stage offsets (empty = the paper's stage-wise input); gamma: loss discount; threads: torch threads; time_budget_s: stop after this wall time (0 = none).
+    lookahead: PlanNetX look-ahead stage offsets (empty = the paper's stage-wise input); gamma: loss discount; threads: torch threads; time_budget_s: stop after this wall time (0 = none);
+    init_from: checkpoint whose weights initialise the model (fine-tuning; same class and arguments).
     """
 
     model: str = "plannetx"
@@ -69,6 +70,7 @@ class TrainConfig:
     gamma: float = 0.98
     threads: int = 1
     time_budget_s: float = 0.0
+    init_from: str = ""
 
     def __post_init__(self) -> None:
         if self.model not in BACKENDS:
@@ -120,6 +122,12 @@ def build_for(tcfg: TrainConfig, cfg: OcpConfig) -> torch.nn.Module:
     return PlanNetX(cfg, width=tcfg.width, depth=tcfg.depth, lookahead=tcfg.lookahead)
 
 
+def _model_args_of(model: torch.nn.Module) -> dict:
+    from .models import model_args
+
+    return model_args(model)
+
+
 def loss_fn(backend: str, model: torch.nn.Module, x0: torch.Tensor, P: torch.Tensor, X: torch.Tensor,
             U: torch.Tensor, gamma: float) -> torch.Tensor:
     """The training loss of ``backend`` on one batch (see module docstring)."""
@@ -169,6 +177,15 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
     random.seed(tcfg.seed)
     np.random.seed(tcfg.seed)
     model = build_for(tcfg, cfg)
+    if tcfg.init_from:
+        from .checkpoint import load_checkpoint
+
+        init, init_meta = load_checkpoint(tcfg.init_from, cfg)
+        if type(init) is not type(model) or init_meta["model_args"] != {**init_meta["model_args"],
+                                                                        **_model_args_of(model)}:
+            raise ValueError(f"TrainConfig.init_from: {tcfg.init_from} holds a {init_meta['model_class']} "
+                             f"{init_meta['model_args']}, not this run's {type(model).__name__} {_model_args_of(model)}")
+        model.load_state_dict(init.state_dict())
     opt = torch.optim.Adam(model.parameters(), lr=tcfg.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=tcfg.epochs, eta_min=tcfg.lr * tcfg.lr_final_factor)
     gen = torch.Generator().manual_seed(tcfg.seed)
