@@ -286,16 +286,22 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                 const double *l = L + NR * (k - 1);
                 const double *e = E + NE * (k - 1);
                 double gx[4] = {-ws[k], 0.0, 2.0 * wa[k] * x[2], 2.0 * wj[k] * x[3]};
-                double gev[NE];
-                for (int q = 0; q < NE; ++q) gev[q] = egrad(&p, q, e[q]);
-                for (int i = 0; i < NR; ++i) if (a[i]) {
-                    double g[4]; int q = row_grad(&p, i, x, g);
-                    for (int r = 0; r < 4; ++r) gx[r] += l[i] * g[r];
-                    if (q >= 0) gev[q] -= l[i];
+                /* rows by type (no generic row_grad in this hot loop) */
+                for (int m = 0; m < NB; ++m) if (a[m]) {
+                    gx[COMP[m]] += SG[m] * l[m];
+                    double gs = p.rho - l[m] - l[NB + m];
+                    if (fabs(gs) > stat) stat = fabs(gs);
                 }
-                for (int q = 0; q < NE; ++q) {
-                    int used = (q < NB) ? a[q] : (q == 8 ? a[16] : a[19]);
-                    if (used && fabs(gev[q]) > stat) stat = fabs(gev[q]);
+                if (a[16]) {
+                    gx[0] += l[16] + l[17];
+                    gx[1] += l[16] * (x[1] / p.ab + p.tb);
+                    double gz = 2.0 * p.wd * e[8] - l[16] - l[17] - l[18];
+                    if (fabs(gz) > stat) stat = fabs(gz);
+                }
+                if (a[19]) {
+                    gx[2] += l[19] - l[20];
+                    double gz = 2.0 * p.waN * e[9] - l[19] - l[20];
+                    if (fabs(gz) > stat) stat = fabs(gz);
                 }
                 double npi[4];
                 for (int r = 0; r < 4; ++r)
@@ -484,18 +490,29 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                     de[8] = (-g_e[8] + cdx) / h[8];
                 }
                 if (a[19]) de[9] = (-g_e[9] - (w[20] - w[19]) * dx[2]) / h[9];
-                for (int i = 0; i < NR; ++i) {
-                    if (!a[i]) { dt[i] = dl[i] = 0; continue; }
-                    double g[4]; int qi = row_grad(&p, i, x, g);
-                    double jdz = g[0] * dx[0] + g[1] * dx[1] + g[2] * dx[2] + g[3] * dx[3];
-                    if (qi >= 0) jdz -= de[qi];
-                    double rp = c[i] + t[i];
-                    dt[i] = -rp - jdz;
-                    /* dl = w (J dz + rp) - rc / t = nu - lam + w J dz */
-                    dl[i] = nu[i] - l[i] + w[i] * jdz;
-                    if (dt[i] < 0 && -t[i] / dt[i] < amax) amax = -t[i] / dt[i];
-                    if (dl[i] < 0 && -l[i] / dl[i] < amax) amax = -l[i] / dl[i];
+                /* row steps: dt = -rp - J dz, dl = nu - lam + w J dz (rows by type) */
+#define ROW_STEP(i, jdz_expr) do { \
+                    double jdz_ = (jdz_expr); \
+                    dt[i] = -(c[i] + t[i]) - jdz_; \
+                    dl[i] = nu[i] - l[i] + w[i] * jdz_; \
+                    if (dt[i] < 0 && -t[i] / dt[i] < amax) amax = -t[i] / dt[i]; \
+                    if (dl[i] < 0 && -l[i] / dl[i] < amax) amax = -l[i] / dl[i]; \
+                } while (0)
+                for (int m = 0; m < NB; ++m) {
+                    if (!a[m]) { dt[m] = dl[m] = dt[NB + m] = dl[NB + m] = 0; continue; }
+                    ROW_STEP(m, SG[m] * dx[COMP[m]] - de[m]);
+                    ROW_STEP(NB + m, -de[m]);
                 }
+                if (a[16]) {
+                    ROW_STEP(16, dx[0] + (x[1] / p.ab + p.tb) * dx[1] - de[8]);
+                    ROW_STEP(17, dx[0] - de[8]);
+                    ROW_STEP(18, -de[8]);
+                } else { dt[16] = dl[16] = dt[17] = dl[17] = dt[18] = dl[18] = 0; }
+                if (a[19]) {
+                    ROW_STEP(19, dx[2] - de[9]);
+                    ROW_STEP(20, -dx[2] - de[9]);
+                } else { dt[19] = dl[19] = dt[20] = dl[20] = 0; }
+#undef ROW_STEP
             }
             if (pass == 0) {
                 /* affine step: centering from the predicted complementarity */
