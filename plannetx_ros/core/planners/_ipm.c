@@ -260,7 +260,7 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
     }
 
     double stat = 0, prim = 0, mu = 0;
-    const double tau_min = 0.99;
+    const double tau_min = scal[9] > 0 ? scal[9] : 0.99;
     for (it = 0; it <= max_iter; ++it) {
         /* residuals */
         prim = 0; mu = 0;

@@ -79,7 +79,7 @@ class ConvexOcp:
         self.ws = np.ascontiguousarray(cfg.w_s * disc)
         self.wu = np.ascontiguousarray(cfg.w_u * disc[:n])
         self.scal = np.array([cfg.w_slack_dist, cfg.w_slack_a_terminal, self.rho, cfg.d_min,
-                              cfg.t_brake, cfg.a_brake, self.tol, mu0, lam_dist0])
+                              cfg.t_brake, cfg.a_brake, self.tol, mu0, lam_dist0, 0.0])
         if engine == "ipm":
             self._init_ipm()
         else:
