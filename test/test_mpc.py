@@ -203,3 +203,14 @@ def test_registry_lists_and_rejects():
     assert "mpc" in available_planners()
     with pytest.raises(ValueError, match="valid planners"):
         make_planner("nope", CFG)
+
+
+def test_local_mode_says_it_is_not_proven(mpc):
+    local = make_planner("mpc", CFG, mode="local", warm_start=False)
+    p = PlanningProblem(x0=np.array([0.0, 30.0, 0.0, 0.0]), lead=None, speed_limit=(33.0, 20.0, 80.0))
+    a, b = local.plan(p), mpc.plan(p)
+    assert a.status.solver_status == "local" and not a.status.globally_optimal
+    assert "not proven" in a.status.message
+    assert a.status.objective >= b.status.objective - 1e-6 * abs(b.status.objective)
+    with pytest.raises(ValueError, match="mode"):
+        make_planner("mpc", CFG, mode="fast")

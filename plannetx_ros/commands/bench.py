@@ -29,6 +29,11 @@ def register(p: argparse.ArgumentParser) -> None:
                    help="draw the initial speed up to v_max regardless of the current limit (harder instances)")
     m.add_argument("--json", default=None, help="also write the results to this JSON file")
     m.set_defaults(func=run_mpc)
+    sc = sub.add_parser("scan", help="robustness scan: plan statuses over many random instances (crashes included)")
+    sc.add_argument("--instances", type=int, default=1500, help="instances per sampler (default 1500)")
+    sc.add_argument("--seed", type=int, default=7, help="instance seed (default 7)")
+    sc.add_argument("--planner", default="mpc", help="backend (default mpc)")
+    sc.set_defaults(func=run_scan)
     pl = sub.add_parser("planners", help="learned planners vs MPC (delegates to `bench-planners`)")
     pl.add_argument("rest", nargs=argparse.REMAINDER)
     pl.set_defaults(func=run_planners)
@@ -124,3 +129,30 @@ def run_mpc(args: argparse.Namespace) -> int:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump({"summary": result, "instances": rows}, fh, indent=2)
     return 0
+
+
+def run_scan(args: argparse.Namespace) -> int:
+    """Count plan statuses over random instances of both samplers; exit 1 if any plan fell back."""
+    import collections
+
+    from ..core.config import OcpConfig
+    from ..core.planners import make_planner
+    from ..core.sampling import sample_problem
+
+    if args.instances < 1:
+        raise ValueError("--instances must be >= 1")
+    cfg = OcpConfig()
+    planner = make_planner(args.planner, cfg, warm_start=False) if args.planner.startswith("mpc") \
+        else make_planner(args.planner, cfg)
+    counts: collections.Counter = collections.Counter()
+    for overspeed in (False, True):
+        rng = np.random.default_rng(args.seed)
+        for _ in range(args.instances):
+            problem, _info = sample_problem(rng, cfg, overspeed=overspeed)
+            plan = planner.plan(problem)
+            if not (np.all(np.isfinite(plan.states)) and np.all(np.isfinite(plan.controls))):
+                counts[(overspeed, "non-finite")] += 1
+            counts[(overspeed, plan.status.solver_status)] += 1
+    for (overspeed, status), n in sorted(counts.items()):
+        print(f"{'overspeed' if overspeed else 'default':10s} {status:16s} {n}")
+    return 1 if any(k[1] in ("fallback", "non-finite") for k in counts) else 0
