@@ -75,7 +75,10 @@ def test_same_lockstep_scenario_twice_gives_identical_plans_in_the_bags(domain_i
     runs = []
     for i in range(2):
         bag = tmp_path / f"run{i}"
-        rcs = run_loop(domain_id, "cut_in_2", 0, "mpc", bag, preload=["mpc"], log_dir=tmp_path / f"logs{i}", timeout=90.0)
+        # determinism is defined without lockstep timeouts: a loaded machine must not trigger a
+        # re-publication (which adds an ego_state message), so the per-try wait is generous
+        rcs = run_loop(domain_id, "cut_in_2", 0, "mpc", bag, preload=["mpc"], log_dir=tmp_path / f"logs{i}", timeout=120.0,
+                       extra={"scenario_player": {"plan_timeout_s": 30.0}})
         assert all(rc == 0 for rc in rcs.values()), rcs
         runs.append({t: [raw for topic, raw, _ in _read(bag, [t])] for t in topics})
     for t in topics:
