@@ -139,7 +139,8 @@ void plx_rollout(int n, int H, int nh, const float *pre, const float *wx, const 
 }
 """
 # no -ffast-math: it links crtfastmath.o, which sets flush-to-zero for the whole process
-_C_FLAGS = ["-O3", "-march=native", "-fno-math-errno", "-ffp-contract=fast", "-fPIC", "-shared", "-std=c99"]
+_C_FLAGS = ["-O3", "-march=native", "-fno-math-errno", "-ffp-contract=fast", "-fassociative-math", "-fno-signed-zeros",
+            "-fno-trapping-math", "-fPIC", "-shared", "-std=c99"]
 _C_LIB = None
 
 
