@@ -214,3 +214,17 @@ def test_local_mode_says_it_is_not_proven(mpc):
     assert a.status.objective >= b.status.objective - 1e-6 * abs(b.status.objective)
     with pytest.raises(ValueError, match="mode"):
         make_planner("mpc", CFG, mode="fast")
+
+
+@pytest.mark.parametrize("branching", ["bisect", "hybrid"])
+def test_branching_rules_reach_the_same_optimum(mpc, branching):
+    other = make_planner("mpc", CFG, warm_start=False, branching=branching)
+    rng = np.random.default_rng(21)
+    n = 0
+    while n < 15:
+        p, info = sample_problem(rng, CFG, p_change=1.0)
+        a, b = mpc.plan(p), other.plan(p)
+        if a.status.solver_status != "optimal" or b.status.solver_status != "optimal":
+            continue  # a reduced exact penalty changes the objective's scale
+        n += 1
+        assert abs(a.status.objective - b.status.objective) <= 1e-7 * max(1.0, abs(a.status.objective))

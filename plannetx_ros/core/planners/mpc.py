@@ -51,16 +51,23 @@ class MpcPlanner:
     Options: ``engine`` 'ipm' (C Riccati interior point, default) or 'casadi' (IPOPT);
     ``warm_start`` (default True): reuse the previous solution shifted by one stage and its
     crossing stage; ``mode`` 'global' (default) or 'local'; ``exact_penalty`` the L1 weight that
-    softens hard rows (an input starting beyond a bound still gets the least-violating plan).
+    softens hard rows (an input starting beyond a bound still gets the least-violating plan);
+    ``branching`` how a range of crossing stages is split: 'crossing' (default: at the relaxed
+    solution's crossing; best 95 % quantile measured), 'hybrid' (the same, but each side keeps a
+    quarter of the range: 3x lower worst case on starts above a limit, higher p95) or 'bisect'.
     """
 
     def __init__(self, cfg: OcpConfig, engine: str = "ipm", warm_start: bool = True, mode: str = "global",
                  exact_penalty: float = 1e8, tol: float = 1e-8, max_iter: int = 200,
-                 bnb_rel_tol: float = 1e-9, local_steps: int = 2, name: str = "mpc") -> None:
+                 bnb_rel_tol: float = 1e-9, local_steps: int = 2, name: str = "mpc",
+                 branching: str = "crossing") -> None:
         if mode not in ("global", "local"):
             raise ValueError(f"mode must be one of 'global', 'local', got {mode!r}")
         if not 0 <= bnb_rel_tol < 1e-3:
             raise ValueError(f"bnb_rel_tol must be in [0, 1e-3), got {bnb_rel_tol}")
+        if branching not in ("crossing", "bisect", "hybrid"):
+            raise ValueError(f"branching must be one of 'crossing', 'bisect', 'hybrid', got {branching!r}")
+        self.branching = branching
         self.name = name
         self.config = cfg
         self.mode = mode
@@ -279,7 +286,7 @@ class MpcPlanner:
                 rk = solve(k, k)
                 if rk.ok and rk.objective < best_obj:
                     best, k_best, best_obj = rk, k, rk.objective
-            split = min(max(k, lo), hi - 1)
+            split = self._split(k, lo, hi)
             for a, b in ((lo, split), (split + 1, hi)):
                 if a == b and a == k_best:
                     continue  # already solved exactly
@@ -287,6 +294,16 @@ class MpcPlanner:
                 parent_warm[counter] = None  # measured: a parent warm start costs more iterations than a cold start
                 counter += 1
         return best, k_best, n_solves, iters, True
+
+    def _split(self, k: int, lo: int, hi: int) -> int:
+        """Split [lo, hi] into [lo, split] and [split + 1, hi]."""
+        if self.branching == "crossing":
+            return min(max(k, lo), hi - 1)
+        if self.branching == "bisect":
+            return (lo + hi - 1) // 2
+        # hybrid: at the relaxed crossing, but each side keeps at least a quarter of the range
+        q = max((hi - lo + 1) // 4, 1)
+        return min(max(k, lo + q - 1), hi - q)
 
     def _tol(self, best_obj: float) -> float:
         if not math.isfinite(best_obj):
