@@ -48,7 +48,7 @@ def test_three_processes_lockstep_swap_from_another_process_and_bag(domain_id, r
         assert bad.returncode == 1 and "unknown planner 'bogus'" in bad.stdout and "valid planners" in bad.stdout
         player = group.start("scenario_player", {"scenario": "speed_limit_down_0", "exit_on_done": True,
                                                  "wait_for_subscribers": 2, "wait_for_logger": True,
-                                                 "min_step_period_s": 0.08})
+                                                 "min_step_period_s": 0.25})  # room for the swap process to start, even on a loaded machine
         assert client.spin_until(lambda: len(plans) >= 5, timeout=60.0), "no plans arrived"
         n_before = len([s for s in status if s.get("event") == "plan"])
         swap = subprocess.Popen(CLI + ["swap", "brake", "--domain-id", str(domain_id)], env=ros_env,

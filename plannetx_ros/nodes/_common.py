@@ -1,6 +1,8 @@
 """Helpers shared by the nodes: namespace, topic names, parameter descriptors, the Jazzy main()."""
 from __future__ import annotations
 
+import os
+
 import dataclasses
 from typing import Any, Callable, Optional, Sequence
 
@@ -75,7 +77,17 @@ def run_main(make_node: Callable[..., Node], args: Optional[Sequence[str]] = Non
     rc = 0
     try:
         node = make_node()
-        executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
+        kind = os.environ.get("PLANNETX_EXECUTOR", "multi" if threads > 1 else "single")
+        if kind == "events":
+            from rclpy.experimental.events_executor import EventsExecutor
+
+            executor = EventsExecutor()
+        elif kind == "single":
+            executor = SingleThreadedExecutor()
+        elif kind == "multi":
+            executor = MultiThreadedExecutor(num_threads=max(threads, 2))
+        else:
+            raise ValueError(f"PLANNETX_EXECUTOR must be one of events, single, multi, got {kind!r}")
         executor.add_node(node)
         if until is None:
             executor.spin()
