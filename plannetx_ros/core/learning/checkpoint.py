@@ -88,6 +88,9 @@ def load_checkpoint(path: str | Path, cfg: Optional[OcpConfig] = None) -> tuple[
                          "train a model for this OcpConfig")
     model = build_model(payload["model_class"], ck_cfg, payload["model_args"])
     state = {k: v for k, v in payload["state_dict"].items() if k not in ("a_d", "b_d")}  # early files had them
+    for key in ("look_scale", "look_offset"):  # files from before the look-ahead option (empty buffers)
+        if key not in state and hasattr(model, key) and getattr(model, key).numel() == 0:
+            state[key] = getattr(model, key)
     model.load_state_dict(state)
     model.eval()
     return model, payload
