@@ -24,12 +24,12 @@ def run(args: argparse.Namespace) -> int:
     from ..core.learning.evaluate import PAPER_TABLE1, evaluate_model
     from ..core.planners.learned import BACKENDS, shipped_checkpoint
 
+    from ..core.config import OcpConfig
+
     torch.set_num_threads(1)
     data = ds.load(args.test, limit=args.limit or None)
-    from ..core.config import OcpConfig
-    import json as _json
-
-    cfg = OcpConfig.from_dict(_json.load(open(Path(args.test) / "manifest.json"))["ocp_config"])
+    with open(Path(args.test) / "manifest.json", encoding="utf-8") as fh:
+        cfg = OcpConfig.from_dict(json.load(fh)["ocp_config"])
     rows = {}
     for entry in [e.strip() for e in args.models.split(",") if e.strip()]:
         name, _, path = entry.partition("=")

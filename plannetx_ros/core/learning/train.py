@@ -166,7 +166,12 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
     if test_data is None and tcfg.test_data:
         test_data = ds.load(tcfg.test_data, cfg)
     if cfg is None:
-        cfg = OcpConfig.from_dict(json.load(open(Path(tcfg.train_data) / "manifest.json"))["ocp_config"])
+        manifest = Path(tcfg.train_data) / "manifest.json"
+        if manifest.exists():
+            with open(manifest, encoding="utf-8") as fh:
+                cfg = OcpConfig.from_dict(json.load(fh)["ocp_config"])
+        else:
+            cfg = OcpConfig()
     for name, d in (("train", train_data), ("val", val_data), ("test", test_data)):
         if d is not None and d.ocp_config_hash != cfg.config_hash():
             raise ValueError(f"{name} data made for OcpConfig hash {d.ocp_config_hash}, not {cfg.config_hash()}")
