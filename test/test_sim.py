@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -151,3 +152,38 @@ def test_core_scenarios_and_sim_import_no_ros():
             "'std_msgs', 'msg_adapters')]; print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_backend_pool_ready_never_blocks_and_builds_in_the_background():
+    import threading
+
+    gate = threading.Event()
+    calls = []
+
+    def slow(name, cfg):
+        calls.append(name)
+        if name == "brake":
+            assert gate.wait(10.0)
+        if name == "mpc_casadi":
+            raise RuntimeError("no ipopt")
+        return make_planner(name, cfg)
+
+    pool = BackendPool(CFG, "mpc", factory=slow)
+    with pytest.raises(ValueError, match="unknown planner 'bogus'"):
+        pool.ready("bogus")
+    assert pool.ready("mpc")
+    assert pool.ready("brake") is False          # returns at once, build running
+    assert pool.ready("brake") is False and calls.count("brake") == 1
+    gate.set()
+    deadline = time.monotonic() + 10.0
+    while not pool.ready("brake"):
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    assert pool.switch("brake") == ("mpc", "brake")
+    assert pool.ready("mpc_casadi") is False
+    deadline = time.monotonic() + 10.0
+    while "mpc_casadi" not in pool.failed:
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    with pytest.raises(ValueError, match="failed to load: RuntimeError: no ipopt"):
+        pool.ready("mpc_casadi")

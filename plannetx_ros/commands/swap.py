@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import time
 
 
 def set_planner(name: str, domain_id: int, node: str = "/plannetx/planner", timeout: float = 10.0) -> tuple[bool, str]:
@@ -24,11 +25,17 @@ def set_planner(name: str, domain_id: int, node: str = "/plannetx/planner", time
         client = AsyncParameterClient(n, node)
         if not client.wait_for_services(timeout_sec=timeout):
             raise ValueError(f"no parameter services of {node} in ROS domain {domain_id} within {timeout:g} s")
-        fut = client.set_parameters([Parameter("planner", Parameter.Type.STRING, name)])
-        ex.spin_until_future_complete(fut, timeout_sec=timeout)
-        if not fut.done():
-            raise ValueError(f"{node} did not answer within {timeout:g} s")
-        result = fut.result().results[0]
+        deadline = time.monotonic() + timeout
+        while True:
+            fut = client.set_parameters([Parameter("planner", Parameter.Type.STRING, name)])
+            ex.spin_until_future_complete(fut, timeout_sec=max(deadline - time.monotonic(), 0.1))
+            if not fut.done():
+                raise ValueError(f"{node} did not answer within {timeout:g} s")
+            result = fut.result().results[0]
+            # the planner builds a backend in the background and asks to retry meanwhile
+            if result.successful or "retry in a moment" not in result.reason or time.monotonic() > deadline:
+                break
+            time.sleep(0.1)
         n.destroy_node()
         return bool(result.successful), str(result.reason)
     finally:

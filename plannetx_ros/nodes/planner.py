@@ -35,6 +35,7 @@ from plannetx_ros.core.sim.runtime import (MISSING_LEAD_POLICIES, STALE_LEAD_POL
 from ._common import (CONTROLS, EGO_STATE, LEAD_PREDICTION, NAMESPACE, PLAN, PLANNER_STATUS, SPEED_LIMIT,
                       declare_ocp, descriptor, interface_qos, run_main)
 
+BUILDING_REASON = "is being built; retry in a moment"
 _DYNAMIC = ("planner", "max_input_age_s", "stale_lead_policy", "missing_lead_policy", "sync_window_s")
 
 
@@ -108,8 +109,10 @@ class PlannerNode(Node):
             return SetParametersResult(successful=True)
         try:
             self._runtime_from(changes)
-            if "planner" in changes:
-                self.pool.ensure(changes["planner"])  # builds it now if not preloaded; planning goes on meanwhile
+            if "planner" in changes and not self.pool.ready(changes["planner"]):
+                # never build inside this callback (the executor is single-threaded): the build runs
+                # in the background and the client retries (`plannetx-ros swap` does)
+                raise ValueError(f"planner {changes['planner']!r} {BUILDING_REASON}")
         except ValueError as exc:
             self.get_logger().warning(f"rejected parameter change {changes}: {exc}")
             return SetParametersResult(successful=False, reason=str(exc))
@@ -226,7 +229,9 @@ class PlannerNode(Node):
 
 def main(args: Optional[list[str]] = None) -> int:
     """Console script ``planner`` (``ros2 run plannetx_ros planner``)."""
-    return run_main(PlannerNode, args, threads=int(os.environ.get("PLANNETX_PLANNER_THREADS", "3")))
+    # Single-threaded by default: measured ~1 ms less latency and no multi-second tail compared with
+    # rclpy's MultiThreadedExecutor; switches never build inside a callback (see _validate).
+    return run_main(PlannerNode, args, threads=int(os.environ.get("PLANNETX_PLANNER_THREADS", "1")))
 
 
 if __name__ == "__main__":

@@ -67,8 +67,9 @@ class BackendPool:
     """Backends built ahead of time; ``switch`` swaps the active one atomically.
 
     The initial backend is built in the constructor (ValueError if it cannot be); the ``preload``
-    ones in a background thread. ``ensure(name)`` builds on demand (used by the parameter
-    validation, so a switch is only accepted once its backend exists and never stalls a cycle).
+    ones in a background thread. ``ensure(name)`` builds on demand (blocking); ``ready(name)``
+    never blocks (it starts a background build), so the planner node's parameter validation accepts a
+    switch only once its backend exists and never stalls a cycle.
     """
 
     def __init__(self, cfg: OcpConfig, initial: str, preload: Sequence[str] = (), background: bool = True,
@@ -79,6 +80,7 @@ class BackendPool:
         self.failed: dict[str, str] = {}
         self._build_lock = threading.Lock()
         self._switch_lock = threading.Lock()
+        self._pending: dict[str, threading.Thread] = {}
         self.ensure(initial)
         self._active: tuple[str, Any] = (initial, self._built[initial])
         self.switches = 0
@@ -127,6 +129,28 @@ class BackendPool:
             self.failed.pop(name, None)
             log.info("built planner %r in %.2f s", name, time.perf_counter() - t0)
             return planner
+
+    def ready(self, name: str) -> bool:
+        """True if ``name`` is built; otherwise start building it in the background and return False.
+
+        ValueError (with the reason) if ``name`` is unknown or its build failed. Never blocks, so a
+        single-threaded node can validate a switch without stalling a planning cycle.
+        """
+        if name in self._built:
+            return True
+        valid = available_planners()
+        if name not in valid:
+            raise ValueError(f"unknown planner {name!r}; valid planners: {', '.join(valid)}")
+        if name in self.failed:  # report the failure once; the next request builds it again
+            raise ValueError(f"planner {name!r} failed to load: {self.failed.pop(name)}")
+        with self._switch_lock:
+            building = self._pending.get(name)
+            if building is None or not building.is_alive():
+                building = threading.Thread(target=self._preload, args=([name],), name=f"plannetx-build-{name}",
+                                            daemon=True)
+                self._pending[name] = building
+                building.start()
+        return False
 
     def active(self) -> tuple[str, Any]:
         """(name, planner) of the active backend: one consistent snapshot per planning cycle."""
