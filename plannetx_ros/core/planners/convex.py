@@ -219,16 +219,12 @@ class ConvexOcp:
         self._nw = nw
 
     def _solve_casadi(self, x0: np.ndarray, bounds: np.ndarray, lead: Optional[np.ndarray]) -> ConvexResult:
-        import time
-
         n = self.n
         b = np.where(np.abs(bounds) >= 1e19, np.sign(bounds) * 1e6, bounds)  # absent rows: never active
         pl = np.zeros((2, n)) if lead is None else np.asarray(lead).T
         p = np.concatenate([x0, b.T.reshape(-1, order="F"), pl.reshape(-1, order="F"),
                             [0.0 if lead is None else 1.0]])
-        t0 = time.perf_counter()
         sol = self._solver(x0=np.zeros(self._nw), p=p, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg, ubg=self._ubg)
-        del t0
         stats = self._solver.stats()
         w = np.array(sol["x"]).reshape(-1)
         X = w[:4 * (n + 1)].reshape(n + 1, 4)
