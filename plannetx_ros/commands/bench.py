@@ -11,6 +11,7 @@ import argparse
 import datetime as _dt
 import json
 import platform
+import sys
 import time
 
 import numpy as np
@@ -91,8 +92,12 @@ def run_mpc(args: argparse.Namespace) -> int:
                      "cold_iters": pc.status.iterations, "warm_iters": pw.status.iterations,
                      "cold_solves": pc.status.convex_solves, "warm_solves": pw.status.convex_solves,
                      "cold_fail": bool(pc.status.fallback_used), "warm_fail": bool(pw.status.fallback_used)})
-        print(f"\r{len(rows)}/{args.instances} instances", end="", flush=True)
-    print()
+        if sys.stdout.isatty():
+            print(f"\r{len(rows)}/{args.instances} instances", end="", flush=True)
+        elif len(rows) % 50 == 0:
+            print(f"{len(rows)}/{args.instances} instances", flush=True)
+    if sys.stdout.isatty():
+        print()
     cold = np.array([r["cold_s"] for r in rows])
     warm = np.array([r["warm_s"] for r in rows])
     change = np.array([r["change"] for r in rows])
