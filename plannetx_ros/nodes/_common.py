@@ -78,16 +78,13 @@ def run_main(make_node: Callable[..., Node], args: Optional[Sequence[str]] = Non
     try:
         node = make_node()
         kind = os.environ.get("PLANNETX_EXECUTOR", "multi" if threads > 1 else "single")
-        if kind == "events":
-            from rclpy.experimental.events_executor import EventsExecutor
-
-            executor = EventsExecutor()
-        elif kind == "single":
+        # (rclpy.experimental's EventsExecutor was tried: it does not answer parameter services in Jazzy)
+        if kind == "single":
             executor = SingleThreadedExecutor()
         elif kind == "multi":
             executor = MultiThreadedExecutor(num_threads=max(threads, 2))
         else:
-            raise ValueError(f"PLANNETX_EXECUTOR must be one of events, single, multi, got {kind!r}")
+            raise ValueError(f"PLANNETX_EXECUTOR must be one of single, multi, got {kind!r}")
         executor.add_node(node)
         if until is None:
             executor.spin()
