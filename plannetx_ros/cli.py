@@ -50,6 +50,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if top.command is None:
         parser.print_help()
         return 0
+    if top.command == "bench" and rest[:1] == ["planners"] and "bench-planners" in COMMANDS:
+        top.command, rest = "bench-planners", rest[1:]  # `bench planners` is `bench-planners`
     module_name, help_text = COMMANDS[top.command]
     module = importlib.import_module(module_name)
     sub = argparse.ArgumentParser(prog=f"plannetx-ros {top.command}", description=help_text)

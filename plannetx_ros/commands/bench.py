@@ -35,17 +35,7 @@ def register(p: argparse.ArgumentParser) -> None:
     sc.add_argument("--seed", type=int, default=7, help="instance seed (default 7)")
     sc.add_argument("--planner", default="mpc", help="backend (default mpc)")
     sc.set_defaults(func=run_scan)
-    pl = sub.add_parser("planners", help="learned planners vs MPC (delegates to `bench-planners`)")
-    pl.add_argument("rest", nargs=argparse.REMAINDER)
-    pl.set_defaults(func=run_planners)
-
-
-def run_planners(args: argparse.Namespace) -> int:
-    from .. import cli
-
-    if "bench-planners" not in cli.COMMANDS:
-        raise ValueError("bench planners: no learned planners are installed in this version")
-    return cli.main(["bench-planners", *args.rest])
+    sub.add_parser("planners", help="learned planners vs MPC: the same as `plannetx-ros bench-planners`")
 
 
 def _quantiles(x: np.ndarray) -> dict:
