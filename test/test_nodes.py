@@ -10,7 +10,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
@@ -36,7 +36,9 @@ class Harness:
 
     def __init__(self, ctx, *nodes):
         self.node = Node("tester", namespace="/plannetx", context=ctx)
-        self.ex = MultiThreadedExecutor(num_threads=3, context=ctx)
+        # single-threaded, as the planner node runs: rclpy's MultiThreadedExecutor.spin_once made each
+        # lockstep step take ~0.35 s here (13 s for a 38-step scenario vs 0.12 s)
+        self.ex = SingleThreadedExecutor(context=ctx)
         for n in (self.node, *nodes):
             self.ex.add_node(n)
         self.nodes = nodes
@@ -182,6 +184,7 @@ def test_lockstep_player_and_planner_reproduce_the_ros_free_closed_loop(ros_ctx)
         got = player.sim.result()
         assert player.timeouts == 0 and got.controls.shape == ref.controls.shape
         assert np.array_equal(got.controls, ref.controls) and np.array_equal(got.ego, ref.ego)
+        h.spin_until(lambda: len(h.plans) >= ref.controls.shape[0] + 1, timeout=10.0)  # the last one may trail
         assert len(h.plans) == ref.controls.shape[0] + 1  # + the plan of the final state
     finally:
         h.close()

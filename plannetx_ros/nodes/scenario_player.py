@@ -71,7 +71,7 @@ class ScenarioPlayerNode(Node):
         self.pub_limit = self.create_publisher(Float64MultiArray, SPEED_LIMIT, qos)
         self.pub_ego = self.create_publisher(JointTrajectory, EGO_STATE, qos)
         self.pub_status = self.create_publisher(DiagnosticArray, SCENARIO_STATUS, qos)
-        self.create_subscription(JointTrajectory, CONTROLS, self._on_controls, qos)
+        self._controls_sub = self.create_subscription(JointTrajectory, CONTROLS, self._on_controls, qos)
         self._logger_ready = not self.config.wait_for_logger
         if self.config.wait_for_logger:
             latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -108,7 +108,9 @@ class ScenarioPlayerNode(Node):
         n = self.config.wait_for_subscribers
         subs = min(self.pub_ego.get_subscription_count(), self.pub_lead.get_subscription_count(),
                    self.pub_limit.get_subscription_count())
-        ready = subs >= n and self._logger_ready
+        # lockstep also needs the way back matched (planner/controls -> us), or the first plan is lost
+        back = self._controls_sub.get_publisher_count() >= 1 or n == 0 or self.config.mode != "lockstep"
+        ready = subs >= n and back and self._logger_ready
         waited = time.monotonic() - self._started_wait
         if not ready and waited < self.config.wait_for_planner_s:
             return
