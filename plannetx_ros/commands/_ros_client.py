@@ -1,6 +1,8 @@
 """A small in-process ROS client (private Context, own domain) used by demo-nodes and bench-ros."""
 from __future__ import annotations
 
+import time
+
 import os
 import threading
 from typing import Any, Callable, Optional
@@ -44,13 +46,19 @@ class RosClient:
                 raise ValueError(f"no parameter services of {target} within {timeout:g} s")
         return self._params
 
-    def set_planner(self, name: str, timeout: float = 20.0) -> tuple[bool, str]:
-        fut = self.param_client(timeout=timeout).set_parameters([Parameter("planner", Parameter.Type.STRING, name)])
-        self.spin_until(fut.done, timeout)
-        if not fut.done():
-            raise ValueError("planner did not answer the parameter request")
-        r = fut.result().results[0]
-        return bool(r.successful), str(r.reason)
+    def set_planner(self, name: str, timeout: float = 20.0, parameter: str = "planner") -> tuple[bool, str]:
+        """Set ``parameter`` (``planner``, or the ``prepare_planner`` probe) to ``name``; retries while the
+        planner answers that the backend is still being built, until ``timeout``."""
+        deadline = time.monotonic() + timeout
+        while True:
+            fut = self.param_client(timeout=timeout).set_parameters([Parameter(parameter, Parameter.Type.STRING, name)])
+            self.spin_until(fut.done, max(deadline - time.monotonic(), 0.1))
+            if not fut.done():
+                raise ValueError("planner did not answer the parameter request")
+            r = fut.result().results[0]
+            if r.successful or "retry in a moment" not in r.reason or time.monotonic() > deadline:
+                return bool(r.successful), str(r.reason)
+            time.sleep(0.1)
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -84,12 +92,21 @@ class SwapAt(threading.Thread):
 
             client.node.create_subscription(Clock, "/clock", on_clock, interface_qos())
             client.param_client(timeout=self.timeout)
+            ok, why = client.set_planner(self.target, self.timeout, parameter="prepare_planner")
+            if not ok:  # the target cannot be built: say so instead of swapping mid-run
+                self.result = (False, why)
             # Subscribing to the ego state only now lets the player (wait_for_subscribers) start after
             # this thread is ready to swap.
+            # (the player counts the subscribers of all three scenario topics, so subscribe to all three)
+            from std_msgs.msg import Float64MultiArray
             from trajectory_msgs.msg import JointTrajectory
-            client.node.create_subscription(JointTrajectory, "/plannetx/scenario/ego_state", lambda m: None,
-                                            interface_qos())
-            if client.spin_until(lambda: self.clock_s >= self.t_swap_s - 1e-9, self.timeout):
+            for msg_type, topic in ((JointTrajectory, "/plannetx/scenario/ego_state"),
+                                    (JointTrajectory, "/plannetx/scenario/lead_prediction"),
+                                    (Float64MultiArray, "/plannetx/scenario/speed_limit")):
+                client.node.create_subscription(msg_type, topic, lambda m: None, interface_qos())
+            if self.result is not None:
+                pass
+            elif client.spin_until(lambda: self.clock_s >= self.t_swap_s - 1e-9, self.timeout):
                 self.result = client.set_planner(self.target, self.timeout)
             else:
                 self.error = f"simulated time never reached {self.t_swap_s:g} s"

@@ -58,6 +58,8 @@ class PlannerNode(Node):
                                                          constraints=f"one of: {', '.join(MISSING_LEAD_POLICIES)}"))
         d("sync_window_s", 0.05, descriptor("wall time an ego state waits for the lead prediction and speed limit "
                                             "with its stamp (0 = never wait)", float_range=(0.0, 10.0)))
+        d("prepare_planner", "", descriptor("set to a backend name to have it built ahead of a switch; the set "
+                                            "succeeds once it is built (a probe, switches nothing)"))
         d("frame_id", "road", descriptor("header.frame_id of published trajectories", read_only=True))
         d("qos_depth", 10, descriptor("queue depth of every topic", read_only=True, int_range=(1, 10000)))
         try:
@@ -104,6 +106,14 @@ class PlannerNode(Node):
                                     sync_window_s=values["sync_window_s"])
 
     def _validate(self, params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            if p.name == "prepare_planner" and p.value:
+                # a probe: succeeds once the backend is built (building it in the background), switches nothing
+                try:
+                    if not self.pool.ready(p.value):
+                        return SetParametersResult(successful=False, reason=f"planner {p.value!r} {BUILDING_REASON}")
+                except ValueError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
         changes = {p.name: p.value for p in params if p.name in _DYNAMIC}
         if not changes:
             return SetParametersResult(successful=True)
