@@ -216,7 +216,7 @@ def test_local_mode_says_it_is_not_proven(mpc):
         make_planner("mpc", CFG, mode="fast")
 
 
-@pytest.mark.parametrize("branching", ["bisect", "hybrid"])
+@pytest.mark.parametrize("branching", ["bisect", "crossing"])
 def test_branching_rules_reach_the_same_optimum(mpc, branching):
     other = make_planner("mpc", CFG, warm_start=False, branching=branching)
     rng = np.random.default_rng(21)

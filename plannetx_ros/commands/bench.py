@@ -35,6 +35,10 @@ def register(p: argparse.ArgumentParser) -> None:
     sc.add_argument("--seed", type=int, default=7, help="instance seed (default 7)")
     sc.add_argument("--planner", default="mpc", help="backend (default mpc)")
     sc.set_defaults(func=run_scan)
+    br = sub.add_parser("branching", help="compare the MPC branching rules in IPM iterations per plan (deterministic)")
+    br.add_argument("--instances", type=int, default=200, help="random crash-free instances (default 200)")
+    br.add_argument("--seeds", type=int, default=4, help="closed-loop scenario seeds per limit kind (default 4)")
+    br.set_defaults(func=run_branching)
     sub.add_parser("planners", help="learned planners vs MPC: the same as `plannetx-ros bench-planners`")
 
 
@@ -151,3 +155,55 @@ def run_scan(args: argparse.Namespace) -> int:
     for (overspeed, status), n in sorted(counts.items()):
         print(f"{'overspeed' if overspeed else 'default':10s} {status:16s} {n}")
     return 1 if any(k[1] in ("fallback", "non-finite") for k in counts) else 0
+
+
+def run_branching(args: argparse.Namespace) -> int:
+    """IPM iterations per plan for each branching rule: closed loop on the speed-limit scenarios
+    (warm, as the node runs) and the warm next step of random instances (default sampler)."""
+    from ..core.config import OcpConfig
+    from ..core.planners.mpc import MpcPlanner
+    from ..core.sampling import is_crash_free, next_step_problem, sample_problem
+    from ..core.scenarios import make_scenario
+    from ..core.sim import run_closed_loop
+
+    cfg = OcpConfig()
+
+    class _Counting:
+        """Wraps a planner and records the IPM iterations of every plan."""
+
+        def __init__(self, inner: MpcPlanner) -> None:
+            self.inner, self.name, self.config, self.iterations = inner, inner.name, inner.config, []
+
+        def plan(self, problem):  # noqa: ANN001, ANN201
+            plan = self.inner.plan(problem)
+            self.iterations.append(plan.status.iterations)
+            return plan
+
+        def reset(self) -> None:
+            self.inner.reset()
+
+    rng = np.random.default_rng(0)
+    ref = MpcPlanner(cfg, warm_start=False)
+    problems = []
+    while len(problems) < args.instances:
+        p, _ = sample_problem(rng, cfg)
+        if is_crash_free(ref.plan(p).status.max_slack):
+            problems.append(p)
+    print(f"{'branching':10s} {'closed loop mean / p95 / max':>30s} {'random warm mean / p95 / max':>30s}")
+    for rule in ("crossing", "bisect", "hybrid"):
+        loop = []
+        for kind in ("speed_limit_down", "speed_limit_up"):
+            for seed in range(args.seeds):
+                counter = _Counting(MpcPlanner(cfg, branching=rule))
+                run_closed_loop(make_scenario(kind, seed), counter)
+                loop += counter.iterations
+        mpc = MpcPlanner(cfg, branching=rule)
+        warm = []
+        for p in problems:
+            mpc.reset()
+            first = mpc.plan(p)
+            warm.append(mpc.plan(next_step_problem(p, first.states, cfg.t_d)).status.iterations)
+        a, w = np.array(loop), np.array(warm)
+        print(f"{rule:10s} {a.mean():12.1f} / {np.quantile(a, 0.95):5.0f} / {a.max():5d} "
+              f"{w.mean():12.1f} / {np.quantile(w, 0.95):5.0f} / {w.max():5d}")
+    return 0

@@ -15,7 +15,8 @@ Branch-and-bound over K: the relaxation R(lo, hi) keeps the rows of stages < lo 
 relaxes the stages in between to v <= max(v_max_1, v_max_2) without s-rows; it contains every
 P(K) with lo <= K <= hi, so its optimum is a lower bound for the whole range. If the relaxed
 solution is itself feasible for some P(K) in the range, it is optimal for the range; otherwise
-the range is split at the relaxed solution's own crossing stage. Best-first with the incumbent
+the range is split at the relaxed solution's own crossing stage (kept at least a quarter of the
+range from either end, so the depth stays logarithmic). Best-first with the incumbent
 seeded from the previous MPC step's K (shifted by one stage) or from the root relaxation's
 crossing. Every convex solve is a Riccati interior-point solve converged to 1e-8 (KKT).
 The result is the global optimum up to the pruning tolerance ``bnb_rel_tol`` (default 1e-9
@@ -52,15 +53,16 @@ class MpcPlanner:
     ``warm_start`` (default True): reuse the previous solution shifted by one stage and its
     crossing stage; ``mode`` 'global' (default) or 'local'; ``exact_penalty`` the L1 weight that
     softens hard rows (an input starting beyond a bound still gets the least-violating plan);
-    ``branching`` how a range of crossing stages is split: 'crossing' (default: at the relaxed
-    solution's crossing; best 95 % quantile measured), 'hybrid' (the same, but each side keeps a
-    quarter of the range: 3x lower worst case on starts above a limit, higher p95) or 'bisect'.
+    ``branching`` how a range of crossing stages is split: 'hybrid' (default: at the relaxed
+    solution's crossing, but each side keeps at least a quarter of the range), 'crossing' (at the
+    relaxed crossing: on a closed-loop approach to a big limit drop the ranges then shrink by ~2
+    stages per level, measured max 672 IPM iterations per plan vs 425) or 'bisect'.
     """
 
     def __init__(self, cfg: OcpConfig, engine: str = "ipm", warm_start: bool = True, mode: str = "global",
                  exact_penalty: float = 1e8, tol: float = 1e-8, max_iter: int = 200,
                  bnb_rel_tol: float = 1e-9, local_steps: int = 2, name: str = "mpc",
-                 branching: str = "crossing") -> None:
+                 branching: str = "hybrid") -> None:
         if mode not in ("global", "local"):
             raise ValueError(f"mode must be one of 'global', 'local', got {mode!r}")
         if not 0 <= bnb_rel_tol < 1e-3:
