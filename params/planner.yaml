@@ -7,5 +7,6 @@
     stale_lead_policy: brake   # brake | drop | use: what a stale lead prediction does
     missing_lead_policy: free_road  # free_road | brake: before any lead prediction arrived
     sync_window_s: 0.05        # s [0, 10], wall time an ego state waits for its lead prediction (0 = never)
+    prepare_planner: ""        # probe: set to a backend name to build it ahead of a switch; succeeds once built
     frame_id: road             # read-only; header.frame_id of plan/controls
     qos_depth: 10              # read-only [1, 10000]
