@@ -228,3 +228,16 @@ def test_branching_rules_reach_the_same_optimum(mpc, branching):
             continue  # a reduced exact penalty changes the objective's scale
         n += 1
         assert abs(a.status.objective - b.status.objective) <= 1e-7 * max(1.0, abs(a.status.objective))
+
+
+def test_without_a_compiler_the_mpc_falls_back_to_casadi(monkeypatch, tmp_path):
+    from plannetx_ros.core.planners import _native
+
+    monkeypatch.setenv("PLANNETX_CACHE_DIR", str(tmp_path))   # nothing cached there
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    monkeypatch.setattr(_native, "_LIB", None)
+    monkeypatch.setattr(_native.shutil, "which", lambda name: None)
+    p = make_planner("mpc", CFG, warm_start=False)
+    assert p.engine == "casadi"
+    plan = p.plan(PlanningProblem(x0=np.array([0.0, 20.0, 0.0, 0.0]), lead=None, speed_limit=(25.0, 25.0, math.inf)))
+    assert plan.status.success and np.all(np.isfinite(plan.states))

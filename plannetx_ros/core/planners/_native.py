@@ -65,7 +65,11 @@ def _build(target: Path) -> None:
     os.close(fd)
     cmd = [cc, *_FLAGS, "-o", tmp, str(_SOURCE), "-lm"]
     log.info("building interior-point solver: %s", " ".join(cmd))
-    proc = subprocess.run(cmd, capture_output=True, text=True)
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+    except OSError as exc:  # the compiler named by CC does not run
+        os.unlink(tmp)
+        raise NativeSolverUnavailable(f"cannot run the C compiler {cc!r}: {exc}") from None
     if proc.returncode != 0:
         os.unlink(tmp)
         raise NativeSolverUnavailable(f"compiling {_SOURCE.name} failed: {proc.stderr.strip()[:2000]}")

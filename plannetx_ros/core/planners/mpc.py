@@ -37,6 +37,7 @@ import numpy as np
 
 from ..config import OcpConfig
 from ..types import Plan, PlanningProblem, PlanStatus
+from ._native import NativeSolverUnavailable
 from .convex import ABSENT, ConvexOcp, ConvexResult
 from .fallback import braking_plan
 
@@ -76,7 +77,14 @@ class MpcPlanner:
         self.warm_start = bool(warm_start)
         self.bnb_rel_tol = float(bnb_rel_tol)
         self.local_steps = int(local_steps)
-        self.ocp = ConvexOcp(cfg, engine=engine, exact_penalty=exact_penalty, tol=tol, max_iter=max_iter)
+        try:
+            self.ocp = ConvexOcp(cfg, engine=engine, exact_penalty=exact_penalty, tol=tol, max_iter=max_iter)
+        except NativeSolverUnavailable as exc:
+            # no C compiler: the same problem with CasADi + IPOPT (correct, ~50x slower)
+            log.warning("mpc: %s; using the CasADi (IPOPT) engine", exc)
+            self.ocp = ConvexOcp(cfg, engine="casadi", exact_penalty=min(exact_penalty, 1e6), tol=tol,
+                                 max_iter=max_iter)
+        self.engine = self.ocp.engine
         self._base = self.ocp.base_bounds()
         self._stage = np.arange(1, cfg.horizon + 1)
         self._prev: Optional[tuple[ConvexResult, int, np.ndarray]] = None  # (result, K, x1 planned)
