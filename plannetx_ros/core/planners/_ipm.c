@@ -130,7 +130,7 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
     int status = 1, it = 0, last_loose = 0;
     const int nrow = N * NR;
     /* workspace */
-    size_t nd = (size_t)nrow * 6 + (size_t)N * (16 + 4 + 4 + 3) + (size_t)(N + 1) * (16 + 4 + 8) + (size_t)N * NE * 3 + 64;
+    size_t nd = (size_t)nrow * 5 + (size_t)N * (16 + 4 + 4 + 3) + (size_t)(N + 1) * 16 + (size_t)N * NE * 3 + 64;
     /* keep in sync with plx_work_size() below */
     /* caller-owned workspace (plx_work_size doubles, N * NR bytes) avoids an allocation per solve */
     double *ws_mem = work;
@@ -144,11 +144,8 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
     double *NU = W + nrow;         /* rhs multipliers */
     double *DT = NU + nrow;        /* delta t */
     double *DL = DT + nrow;        /* delta lam */
-    double *DTA = DL + nrow;       /* (unused slot kept for alignment) */
-    double *Pm = DTA + nrow;       /* (N+1)*16 value Hessians */
-    double *pv = Pm + 16 * (N + 1);/* (N+1)*4 */
-    double *Qd = pv + 4 * (N + 1); /* (N+1)*8: Q stored as diag(4) + sv offdiag, ss, vv extra */
-    double *Mk = Qd + 8 * (N + 1); /* N*4 */
+    double *Pm = DL + nrow;        /* (N+1)*16 value Hessians */
+    double *Mk = Pm + 16 * (N + 1);/* N*4 */
     double *Gk = Mk + 4 * N;       /* N */
     double *gk = Gk + N;           /* N */
     double *dU = gk + N;           /* N */
@@ -157,7 +154,6 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
     double *dE = dX + 4 * (N + 1); /* N*NE */
     double *He = dE + NE * N;      /* N*NE: eliminated extra Hessians */
     double *ge = He + NE * N;      /* N*NE: eliminated extra gradients */
-    (void)Qd; (void)DTA;
 
     /* active rows */
     int m_act = 0;
@@ -415,7 +411,7 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                 }
             }
             /* gradient vectors per stage with extras eliminated; backward vector Riccati */
-            double pvec[4];
+            double pvec[4] = {0, 0, 0, 0};  /* set at k == N before use */
             for (int k = N; k >= 0; --k) {
                 double q[4] = {0, 0, 0, 0};
                 if (k >= 1) {
@@ -450,7 +446,7 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                         q[2] -= cpl * gq / h[9];
                     }
                 }
-                if (k == N) { memcpy(pvec, q, sizeof q); memcpy(pv + 4 * N, q, sizeof q); continue; }
+                if (k == N) { memcpy(pvec, q, sizeof q); continue; }
                 /* stage k: g_k = r_k + B.p_{k+1}; p_k = q_k + A^T p_{k+1} - M g / G */
                 double g = 2.0 * wu[k] * U[k] + B[0] * pvec[0] + B[1] * pvec[1] + B[2] * pvec[2] + B[3] * pvec[3];
                 gk[k] = g;
@@ -557,5 +553,5 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
 
 /* Doubles of workspace plx_solve needs for horizon N. */
 long plx_work_size(int N) {
-    return (long)N * NR * 6 + (long)N * (16 + 4 + 4 + 3) + (long)(N + 1) * (16 + 4 + 8) + (long)N * NE * 3 + 64;
+    return (long)N * NR * 5 + (long)N * (16 + 4 + 4 + 3) + (long)(N + 1) * 16 + (long)N * NE * 3 + 64;
 }

@@ -264,15 +264,13 @@ class MpcPlanner:
         # best-first branch-and-bound over K in [1, N+1]
         heap: list[tuple[float, int, int, int]] = [(-math.inf, 0, 1, n + 1)]
         counter = 1
-        # IPM warm starts pay off for the same pattern (the seeded K) and for the root relaxation
-        # started from the seeded K's solution (feasible for the looser rows); not from parents.
-        parent_warm: dict = {0: warm}
+        # Only the root relaxation is warm-started (from the previous step's shifted solution);
+        # measured: starting a child from its parent's solution costs more iterations than cold.
         while heap:
             lb, key, lo, hi = heapq.heappop(heap)
-            ws = parent_warm.pop(key, None)
             if lb >= best_obj - self._tol(best_obj):
                 continue
-            r = solve(lo, hi, ws)
+            r = solve(lo, hi, warm if key == 0 else None)
             if not r.ok:
                 if lo == hi:
                     continue  # this K could not be solved; others may
@@ -301,7 +299,6 @@ class MpcPlanner:
                 if a == b and a == k_best:
                     continue  # already solved exactly
                 heapq.heappush(heap, (r.objective, counter, a, b))
-                parent_warm[counter] = None  # measured: a parent warm start costs more iterations than a cold start
                 counter += 1
         return best, k_best, n_solves, iters, True
 
