@@ -80,3 +80,29 @@ def test_three_processes_lockstep_swap_from_another_process_and_bag(domain_id, r
     assert summary.done and not summary.collision and summary.scenario == "speed_limit_down_0"
     out = subprocess.run(CLI + ["bag-info", str(bag)], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and "mpc->brake" in out.stdout and "/plannetx/planner/plan" in out.stdout
+
+
+def test_latency_floor_relay_answers_each_ego_state_with_its_stamp(domain_id, ros_env):
+    """The transport-floor relay of `bench-ros latency --floor` answers like the planner (same stamp, 31 points)."""
+    relay = subprocess.Popen([sys.executable, "-m", "plannetx_ros.commands._relay"], env=ros_env,
+                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    client = RosClient(domain_id, "floor_tester")
+    plans, status = {}, {}
+    client.node.create_subscription(JointTrajectory, PLAN, lambda m: plans.setdefault(ma.msg_stamp_ns(m), m),
+                                    interface_qos(10))
+    client.node.create_subscription(DiagnosticArray, "/plannetx/planner/status",
+                                    lambda m: status.setdefault(ma.msg_to_status(m)[1], ma.msg_to_status(m)[0]),
+                                    interface_qos(10))
+    pub = client.node.create_publisher(JointTrajectory, "/plannetx/scenario/ego_state", interface_qos(10))
+    try:
+        assert client.spin_until(lambda: pub.get_subscription_count() > 0, timeout=60.0), "relay did not subscribe"
+        stamps = [1_000_000_000 + 20_000_000 * i for i in range(5)]
+        for st in stamps:
+            pub.publish(ma.state_to_msg(np.array([0.0, 10.0, 0.0, 0.0]), st))
+            assert client.spin_until(lambda: st in plans and st in status, timeout=20.0), f"no answer to stamp {st}"
+        assert all(len(plans[st].points) == 31 for st in stamps)
+        assert all(status[st]["event"] == "plan" and float(status[st]["solve_time_s"]) == 0.0 for st in stamps)
+    finally:
+        client.close()
+        relay.terminate()
+        _wait_exit(relay, 20)

@@ -4,6 +4,8 @@ latency: a planner process (console script, own domain); this process publishes 
 speed limit and ego state at ``--rate`` Hz (inputs sampled from the paper's distribution, seeded) and
 measures wall time from publishing ``scenario/ego_state`` to receiving ``planner/plan``, per backend
 (switched with the ``planner`` parameter), against the backend's own solve_time_s from planner/status.
+``--floor`` first measures a bare rclpy relay (``_relay.py``: no planning, no parameter services)
+the same way, in the same run: the transport floor under every backend on this machine.
 
 logger: an mcap_logger process records 4 interface topics that this process publishes at ``--rate``
 messages/s in total for ``--duration`` s; after SIGINT the bag is read back with rosbags and compared
@@ -15,6 +17,8 @@ import argparse
 import json
 import os
 import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -38,7 +42,7 @@ def latency(args: argparse.Namespace) -> dict[str, Any]:
     from ..core.sampling import sample_problem
     from ..nodes._common import interface_qos
     from ._ros_client import RosClient
-    from .launch import NodeGroup
+    from .launch import NodeGroup, ros_env
 
     cfg = OcpConfig()
     names = [n for n in args.planners.split(",") if n] or [n for n in ("mpc", "brake", "mpc_casadi", "plannetx")
@@ -65,46 +69,69 @@ def latency(args: argparse.Namespace) -> dict[str, Any]:
     pub_lead = client.node.create_publisher(JointTrajectory, "/plannetx/scenario/lead_prediction", q)
     pub_lim = client.node.create_publisher(Float64MultiArray, "/plannetx/scenario/speed_limit", q)
     results: dict[str, Any] = {}
+    stamp = 0
+
+    def measure(name: str) -> None:
+        nonlocal stamp
+        period = 1.0 / args.rate
+        lat, st, over, inside = [], [], [], []
+        t_next = time.perf_counter()
+        for i, prob in enumerate([problems[0]] * args.warmup + problems):
+            stamp += 20_000_000
+            pub_lead.publish(ma.lead_to_msg(prob.lead, stamp, cfg.t_d))
+            pub_lim.publish(ma.speed_limit_to_msg(prob.speed_limit))
+            t_pub = time.perf_counter()
+            pub_ego.publish(ma.state_to_msg(prob.x0, stamp))
+            client.spin_until(lambda: stamp in recv and stamp in solve, timeout=5.0)
+            if i >= args.warmup and stamp in recv:
+                lat.append(recv[stamp] - t_pub)
+                st.append(solve.get(stamp, float("nan")))
+                over.append(lat[-1] - st[-1])
+                inside.append(internal.get(stamp, float("nan")))
+            t_next += period
+            while time.perf_counter() < t_next:
+                client.executor.spin_once(timeout_sec=max(0.0, t_next - time.perf_counter()))
+        lost = args.count - len(lat)
+        results[name] = {"n": len(lat), "lost": lost, "latency_median_ms": 1e3 * _q(lat, 0.5),
+                         "latency_p99_ms": 1e3 * _q(lat, 0.99), "solve_median_ms": 1e3 * _q(st, 0.5),
+                         "solve_p99_ms": 1e3 * _q(st, 0.99), "overhead_median_ms": 1e3 * _q(over, 0.5),
+                         "overhead_p99_ms": 1e3 * _q(over, 0.99),
+                         "in_node_median_ms": 1e3 * _q(inside, 0.5), "in_node_p99_ms": 1e3 * _q(inside, 0.99),
+                         "p99_latency_minus_p99_solve_ms": 1e3 * (_q(lat, 0.99) - _q(st, 0.99))}
+        r = results[name]
+        print(f"{name:12s} n={len(lat):4d} latency median {r['latency_median_ms']:.3f} ms, "
+              f"p99 {r['latency_p99_ms']:.3f} ms | solve median {r['solve_median_ms']:.3f} ms, "
+              f"p99 {r['solve_p99_ms']:.3f} ms | overhead (latency - own solve) median "
+              f"{r['overhead_median_ms']:.3f} ms, p99 {r['overhead_p99_ms']:.3f} ms | in node "
+              f"(ego received -> plan published) median {r['in_node_median_ms']:.3f} ms", flush=True)
+
     try:
+        if args.floor:
+            # the transport floor first, alone on the topics: a bare rclpy relay, no planning
+            relay = subprocess.Popen([sys.executable, "-m", "plannetx_ros.commands._relay"],
+                                     env=ros_env(args.domain_id), stdout=subprocess.DEVNULL,
+                                     stderr=subprocess.DEVNULL)
+            try:
+                if not client.spin_until(lambda: pub_ego.get_subscription_count() > 0, 60.0):
+                    raise RuntimeError("the relay did not subscribe within 60 s")
+                measure("relay")
+            finally:
+                relay.send_signal(signal.SIGINT)
+                try:
+                    relay.wait(timeout=10.0)
+                except subprocess.TimeoutExpired:
+                    relay.kill()
+                    relay.wait()
+            client.spin_until(lambda: pub_ego.get_subscription_count() == 0, 10.0)
         group.start("planner", {"planner": names[0], "preload_planners": names})
         client.spin_until(lambda: pub_ego.get_subscription_count() > 0 and pub_lead.get_subscription_count() > 0, 60.0)
         client.param_client(timeout=60.0)
-        stamp = 0
         for name in names:
             ok, reason = client.set_planner(name, timeout=120.0)
             if not ok:
                 print(f"{name}: skipped ({reason})")
                 continue
-            period = 1.0 / args.rate
-            lat, st, over, inside = [], [], [], []
-            t_next = time.perf_counter()
-            for i, prob in enumerate([problems[0]] * args.warmup + problems):
-                stamp += 20_000_000
-                pub_lead.publish(ma.lead_to_msg(prob.lead, stamp, cfg.t_d))
-                pub_lim.publish(ma.speed_limit_to_msg(prob.speed_limit))
-                t_pub = time.perf_counter()
-                pub_ego.publish(ma.state_to_msg(prob.x0, stamp))
-                client.spin_until(lambda: stamp in recv and stamp in solve, timeout=5.0)
-                if i >= args.warmup and stamp in recv:
-                    lat.append(recv[stamp] - t_pub)
-                    st.append(solve.get(stamp, float("nan")))
-                    over.append(lat[-1] - st[-1])
-                    inside.append(internal.get(stamp, float("nan")))
-                t_next += period
-                while time.perf_counter() < t_next:
-                    client.executor.spin_once(timeout_sec=max(0.0, t_next - time.perf_counter()))
-            lost = args.count - len(lat)
-            results[name] = {"n": len(lat), "lost": lost, "latency_median_ms": 1e3 * _q(lat, 0.5),
-                             "latency_p99_ms": 1e3 * _q(lat, 0.99), "solve_median_ms": 1e3 * _q(st, 0.5),
-                             "solve_p99_ms": 1e3 * _q(st, 0.99), "overhead_median_ms": 1e3 * _q(over, 0.5),
-                             "overhead_p99_ms": 1e3 * _q(over, 0.99),
-                             "in_node_median_ms": 1e3 * _q(inside, 0.5), "in_node_p99_ms": 1e3 * _q(inside, 0.99),
-                             "p99_latency_minus_p99_solve_ms": 1e3 * (_q(lat, 0.99) - _q(st, 0.99))}
-            print(f"{name:12s} n={len(lat):4d} latency median {results[name]['latency_median_ms']:.3f} ms, "
-                  f"p99 {results[name]['latency_p99_ms']:.3f} ms | solve median {results[name]['solve_median_ms']:.3f} ms, "
-                  f"p99 {results[name]['solve_p99_ms']:.3f} ms | overhead (latency - own solve) median "
-                  f"{results[name]['overhead_median_ms']:.3f} ms, p99 {results[name]['overhead_p99_ms']:.3f} ms | in node "
-                  f"(ego received -> plan published) median {results[name]['in_node_median_ms']:.3f} ms")
+            measure(name)
     finally:
         group.stop()
         client.close()
@@ -202,6 +229,9 @@ def register(p: argparse.ArgumentParser) -> None:
     a.add_argument("--count", type=int, default=500, help="measured messages per backend")
     a.add_argument("--warmup", type=int, default=20)
     a.add_argument("--seed", type=int, default=0)
+    a.add_argument("--floor", action="store_true",
+                   help="first measure a bare rclpy relay (no planning, no parameter services) the same way: "
+                        "the floor that rclpy, Fast DDS and this machine put under every backend")
     b = sub.add_parser("logger", help="logger loss and throughput")
     b.add_argument("--rate", type=float, default=1000.0, help="messages/s in total across 4 topics")
     b.add_argument("--duration", type=float, default=60.0)
