@@ -85,9 +85,10 @@ def test_model_argument_validation():
         TrainConfig(model="plannetx_enc", emb=30, heads=4)
 
 
-def test_native_kernel_equals_numpy(tiny):
+@pytest.mark.parametrize("width", [48, 80, 128])  # the kernel's blocks of 64 outputs, a remainder, both
+def test_native_kernel_equals_numpy(tiny, width):
     torch.manual_seed(3)
-    m = PlanNetX(CFG, 48, 3, lookahead=(1, 7)).eval()
+    m = PlanNetX(CFG, width, 3, lookahead=(1, 7)).eval()
     ref = fast_model(m, np.float32)
     nat = fast_model(m, np.float32, native=True)
     if not nat.native:
@@ -96,6 +97,7 @@ def test_native_kernel_equals_numpy(tiny):
         a, b = ref.plan(tiny.x0[i], tiny.P[i]), nat.plan(tiny.x0[i], tiny.P[i])
         np.testing.assert_allclose(b[1], a[1], rtol=1e-4, atol=1e-3)
         np.testing.assert_allclose(b[0], a[0], rtol=1e-4, atol=1e-3)
+        assert abs(nat.first_control(tiny.x0[i], tiny.P[i]) - a[1][0]) <= 1e-3 + 1e-4 * abs(a[1][0])
 
 
 def test_pruning_keeps_the_largest_units(tiny):
