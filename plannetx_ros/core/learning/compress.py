@@ -167,6 +167,33 @@ void plx_rollout(int n, int H, int nh, const float *pre, const float *wx, const 
         memcpy(X + 4 * (k + 1), x, sizeof x);
     }
 }
+/* The whole plan in one call (PlanNetX without encoder): first-layer pre-activations of the
+   parameter-only stage inputs [s_lead, v_lead, a_lead, v1, v2, t_k, (s_lead, v_lead) at the
+   look-ahead stages look[k * nl + m]] from P (rows of 6 doubles), then the roll-out. pre: n * H floats. */
+void plx_plan(int n, int H, int nh, int nl, const double *P, const int *look, const double *t, const float *wp,
+              const float *c1, const float *wx, const float *hw, const float *hb, const float *wo, double bo,
+              double u_scale, const double *A, const double *B, double sc, double dmin, double dmax,
+              double *X, double *U, float *pre) {
+    float f[6 + 2 * 64];
+    const int nf = 6 + 2 * nl;
+    for (int k = 0; k < n; ++k) {
+        const double *p = P + 6 * k;
+        f[0] = (float)p[0]; f[1] = (float)p[1]; f[2] = (float)p[2]; f[3] = (float)p[3]; f[4] = (float)p[4];
+        f[5] = (float)t[k];
+        for (int m = 0; m < nl; ++m) {
+            const double *q = P + 6 * look[k * nl + m];
+            f[6 + 2 * m] = (float)q[0];
+            f[7 + 2 * m] = (float)q[1];
+        }
+        float *o = pre + (long)k * H;
+        for (int i = 0; i < H; ++i) o[i] = c1[i];
+        for (int c = 0; c < nf; ++c) {
+            const float fc = f[c], *w = wp + (long)c * H;
+            for (int i = 0; i < H; ++i) o[i] += fc * w[i];
+        }
+    }
+    plx_rollout(n, H, nh, pre, wx, hw, hb, wo, bo, u_scale, A, B, sc, dmin, dmax, X, U);
+}
 """
 # no -ffast-math: it links crtfastmath.o, which sets flush-to-zero for the whole process
 _C_FLAGS = ["-O3", "-march=native", "-fno-math-errno", "-ffp-contract=fast", "-fassociative-math", "-fno-signed-zeros",
@@ -209,6 +236,8 @@ def _native():
         vp, i, d = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
         lib.plx_rollout.restype = None
         lib.plx_rollout.argtypes = [i, i, i, vp, vp, vp, vp, vp, d, d, vp, vp, d, d, d, vp, vp]
+        lib.plx_plan.restype = None
+        lib.plx_plan.argtypes = [i, i, i, i, vp, vp, vp, vp, vp, vp, vp, vp, vp, d, d, vp, vp, d, d, d, vp, vp, vp]
         _C_LIB = lib
     except OSError as exc:
         log.warning("fused C roll-out unavailable (%s); using the numpy roll-out", exc)
@@ -268,6 +297,7 @@ class FastPlanNetX:
         self._b = [float(v) for v in b_d]
         self.width = int(self.c1.size)
         self._lib = _native() if (native and dtype == np.float32 and self.width <= 1024) else None
+        self._one_call = False
         if self._lib is not None:
             import ctypes
 
@@ -282,6 +312,21 @@ class FastPlanNetX:
             ptr = lambda a: ctypes.c_void_p(a.ctypes.data)  # noqa: E731
             self._c_static = (ptr(self._c_wx), ptr(self._c_hw), ptr(self._c_hb), ptr(self._c_wo))
             self._c_dyn = (ptr(self._c_a), ptr(self._c_b))
+            # one-call path (no encoder): parameter features, first layer and roll-out in C, with
+            # every pointer but P's prepared here (per-call Python work is what the policy time is made of)
+            self._one_call = self.encoder is None and len(self.lookahead) <= 64
+            if self._one_call:
+                self._c_look = np.ascontiguousarray(self._look_idx, dtype=np.int32)
+                self._c_t = np.ascontiguousarray(self.t, dtype=np.float64)
+                self._c_wp = f32(self.w_p)
+                self._c_c1 = f32(self.c1)
+                self._c_X = np.empty((self.n + 1, 4))
+                self._c_U = np.empty(self.n)
+                self._c_pre = np.empty((self.n, self.width), dtype=np.float32)
+                self._c_head = (len(self.hidden), len(self.lookahead))
+                self._c_mid = (ptr(self._c_look), ptr(self._c_t), ptr(self._c_wp), ptr(self._c_c1), *self._c_static,
+                               self.b_out, self.u_scale, *self._c_dyn)
+                self._c_tail = (D_CHANGE_MIN, D_CHANGE_MAX, ptr(self._c_X), ptr(self._c_U), ptr(self._c_pre))
         self.native = self._lib is not None
 
     def _param_features(self, P: np.ndarray, stages: int) -> np.ndarray:
@@ -309,8 +354,20 @@ class FastPlanNetX:
             np.maximum(h, 0.0, out=h)
         return (float(self.w_out @ h) + self.b_out) * self.u_scale
 
+    def _call(self, x0: np.ndarray, P: np.ndarray, stages: int) -> None:
+        """The one-call C path into the internal buffers _c_X, _c_U (P: (N+1, 6) float64)."""
+        P = np.ascontiguousarray(P, dtype=np.float64)
+        if P.shape != (self.n + 1, 6):
+            raise ValueError(f"P must have shape ({self.n + 1}, 6), got {P.shape}")
+        self._c_X[0] = x0
+        self._lib.plx_plan(stages, self.width, *self._c_head, P.ctypes.data, *self._c_mid, float(P[0, 5]),
+                           *self._c_tail)
+
     def plan(self, x0: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Roll-out: X (N+1, 4), U (N,) float64."""
+        if self._lib is not None and self._one_call:
+            self._call(x0, P, self.n)
+            return self._c_X.copy(), self._c_U.copy()
         pre = self._pre(x0, P, self.n)
         if self._lib is not None:
             pre = np.ascontiguousarray(pre, dtype=np.float32)
@@ -338,6 +395,9 @@ class FastPlanNetX:
 
     def first_control(self, x0: np.ndarray, P: np.ndarray) -> float:
         """u_0 only (the policy time of the paper)."""
+        if self._lib is not None and self._one_call:
+            self._call(x0, P, 1)
+            return float(self._c_U[0])
         pre = self._pre(x0, P, 1)
         if self._lib is not None:
             pre = np.ascontiguousarray(pre, dtype=np.float32)
