@@ -263,6 +263,7 @@ class MpcPlanner:
 
         # best-first branch-and-bound over K in [1, N+1]
         heap: list[tuple[float, int, int, int]] = [(-math.inf, 0, 1, n + 1)]
+        parents: dict[int, tuple[ConvexResult, int, int]] = {}  # node key -> (parent's result, lo, hi)
         counter = 1
         # Only the root relaxation is warm-started (from the previous step's shifted solution);
         # measured: starting a child from its parent's solution costs more iterations than cold.
@@ -270,7 +271,11 @@ class MpcPlanner:
             lb, key, lo, hi = heapq.heappop(heap)
             if lb >= best_obj - self._tol(best_obj):
                 continue
-            r = solve(lo, hi, warm if key == 0 else None)
+            parent = parents.pop(key, None)
+            if parent is not None and parent[0].penalty >= self.ocp.rho and self._still_optimal(lim, parent, lo, hi):
+                r = parent[0]  # the parent's solution is feasible for this tighter relaxation: its optimum
+            else:
+                r = solve(lo, hi, warm if key == 0 else None)
             if not r.ok:
                 if lo == hi:
                     continue  # this K could not be solved; others may
@@ -290,17 +295,38 @@ class MpcPlanner:
                 best, k_best, best_obj = r, k, r.objective  # relaxation attained: optimal for the range
                 continue
             if best is None:
-                # seed an incumbent at the relaxed solution's crossing
-                rk = solve(k, k)
+                # seed an incumbent: in a receding-horizon loop the previous plan's crossing, one
+                # stage earlier, warm-started from the shifted previous solution (few iterations, and
+                # usually the optimum, so the ranges below prune early); otherwise the relaxed
+                # solution's crossing, cold
+                k_seed, ws_seed = k, None
+                if warm is not None and self._prev is not None and self._prev[1] > 0:
+                    kp = self._prev[1]
+                    k_seed, ws_seed = (kp - 1 if kp <= n else n + 1), warm
+                    k_seed = int(min(max(k_seed, lo), hi))
+                rk = solve(k_seed, k_seed, ws_seed)
                 if rk.ok and rk.objective < best_obj:
-                    best, k_best, best_obj = rk, k, rk.objective
+                    best, k_best, best_obj = rk, k_seed, rk.objective
             split = self._split(k, lo, hi)
             for a, b in ((lo, split), (split + 1, hi)):
                 if a == b and a == k_best:
                     continue  # already solved exactly
                 heapq.heappush(heap, (r.objective, counter, a, b))
+                parents[counter] = (r, lo, hi)
                 counter += 1
         return best, k_best, n_solves, iters, True
+
+    def _still_optimal(self, lim: tuple, parent: tuple, lo: int, hi: int) -> bool:
+        """Whether the parent's relaxed solution (over [plo, phi] ⊇ [lo, hi]) solves R(lo, hi) too.
+
+        R(lo, hi) is R(plo, phi) with tighter speed/position rows; if the parent's solution violates
+        them no more than before, it is feasible at the same objective, hence optimal (measured: about
+        one child in four of a range that cannot be pruned, each a cold solve of 10-35 iterations).
+        """
+        r, plo, phi = parent
+        s, v = r.X[1:, 0], r.X[1:, 1]
+        extra = _l1_violation(s, v, self._bounds(lim, lo, hi)) - _l1_violation(s, v, self._bounds(lim, plo, phi))
+        return extra <= 1e-9
 
     def _split(self, k: int, lo: int, hi: int) -> int:
         """Split [lo, hi] into [lo, split] and [split + 1, hi]."""
