@@ -60,6 +60,10 @@ def run_mpc(args: argparse.Namespace) -> int:
     rng = np.random.default_rng(args.seed)
     rows = []
     drawn = 0
+    from ._calib import describe, machine_speed
+
+    speed = machine_speed()
+    print(describe(speed), flush=True)
     t_start = time.perf_counter()
     while len(rows) < args.instances:
         problem, info = sample_problem(rng, cfg, overspeed=args.overspeed)
@@ -109,7 +113,7 @@ def run_mpc(args: argparse.Namespace) -> int:
                           "warm_mean": float(np.mean([r["warm_solves"] for r in rows])),
                           "warm_max": int(np.max([r["warm_solves"] for r in rows]))},
         "failures": {"cold": int(sum(r["cold_fail"] for r in rows)), "warm": int(sum(r["warm_fail"] for r in rows))},
-        "wall_s": time.perf_counter() - t_start,
+        "wall_s": time.perf_counter() - t_start, "machine_speed": speed,
     }
     print(f"planner {args.planner} ({args.mode}), {len(rows)} crash-free instances "
           f"({drawn - len(rows)} of {drawn} drawn rejected), min of {args.repeats} solves each")

@@ -60,6 +60,10 @@ def run(args: argparse.Namespace) -> int:
     rng = np.random.default_rng(args.seed)
     problems = [sample_problem(rng, cfg)[0] for _ in range(args.instances)]
     results = {}
+    from ._calib import describe, machine_speed
+
+    speed = machine_speed()
+    print(describe(speed), flush=True)
     for name in [n.strip() for n in args.planners.split(",") if n.strip()]:
         try:
             planner = make_planner(name, cfg, warm_start=False) if name.startswith("mpc") else make_planner(name, cfg)
@@ -87,7 +91,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"{name:14s} {r['planning']['p95_ms']:13.3f} {r['policy']['p95_ms']:11.4f} | {fmt(pp[0])} / {fmt(pp[1])}")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump({"instances": args.instances, "reps": args.reps, "seed": args.seed, "results": results}, fh,
+            json.dump({"instances": args.instances, "reps": args.reps, "seed": args.seed, "results": results,
+                       "machine_speed": speed}, fh,
                       indent=1)
     return 0
 

@@ -68,7 +68,10 @@ def latency(args: argparse.Namespace) -> dict[str, Any]:
     pub_ego = client.node.create_publisher(JointTrajectory, "/plannetx/scenario/ego_state", q)
     pub_lead = client.node.create_publisher(JointTrajectory, "/plannetx/scenario/lead_prediction", q)
     pub_lim = client.node.create_publisher(Float64MultiArray, "/plannetx/scenario/speed_limit", q)
-    results: dict[str, Any] = {}
+    from ._calib import describe, machine_speed
+
+    results: dict[str, Any] = {"machine_speed": machine_speed()}
+    print(describe(results["machine_speed"]), flush=True)
     stamp = 0
 
     def measure(name: str) -> None:
