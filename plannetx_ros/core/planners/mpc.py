@@ -184,21 +184,13 @@ class MpcPlanner:
         if self._prev is None:
             return None
         res, _, x1 = self._prev
-        if not np.allclose(x1, problem.x0, rtol=0.0, atol=max(1e-2, 1e-3 * abs(x1[0]))):
+        if float(np.max(np.abs(x1 - problem.x0))) > max(1e-2, 1e-3 * abs(x1[0])):
             # different start (not a shifted MPC step): a shifted guess would mislead; the IPM
             # still accepts it as a starting point, so keep it only if close.
             return None
         U, E, T, L = res.warm
-        n = self.config.horizon
-
-        def shift(a: np.ndarray, width: int) -> np.ndarray:
-            a = a.reshape(n, width) if width > 1 else a.reshape(n)
-            out = np.empty_like(a)
-            out[:-1] = a[1:]
-            out[-1] = a[-1]
-            return out.reshape(-1)
-
-        return (shift(U, 1), shift(E, 10), shift(T, 21), shift(L, 21))
+        # one stage earlier; the last stage repeated (flat per-stage blocks of 1, 10, 21, 21 values)
+        return tuple(np.concatenate((a[w:], a[-w:])) for a, w in ((U, 1), (E, 10), (T, 21), (L, 21)))
 
     def _feasible_k(self, lim: tuple, X: np.ndarray, lo: int, hi: int) -> tuple[int, float]:
         """Best crossing K in [lo, hi] for trajectory X and the extra L1 violation of P(K) beyond R(lo, hi)."""
@@ -346,15 +338,17 @@ class MpcPlanner:
     def _true_violation(self, problem: PlanningProblem, X: np.ndarray) -> float:
         """Largest violation of the hard rows (box and true speed limit) over stages 1..N."""
         c = self.config
-        s, v, a, j = X[1:, 0], X[1:, 1], X[1:, 2], X[1:, 3]
+        Y = X[1:, 1:]                                   # v, a, j of stages 1..N
         sl = problem.speed_limit
-        vlim = np.where(s < sl.s_change - _S_TOL, sl.v_max_1,
-                        np.where(s > sl.s_change + _S_TOL, sl.v_max_2, max(sl.v_max_1, sl.v_max_2)))
-        if not sl.has_change:
-            vlim = np.full_like(s, sl.v_max_1)
-        vhi = np.minimum(vlim, c.v_max)
-        viol = np.concatenate([v - vhi, c.v_min - v, a - c.a_max, c.a_min - a, j - c.j_max, c.j_min - j])
-        return float(max(viol.max(), 0.0))
+        if sl.has_change:
+            s = X[1:, 0]
+            vhi = np.minimum(np.where(s < sl.s_change - _S_TOL, sl.v_max_1, np.where(
+                s > sl.s_change + _S_TOL, sl.v_max_2, max(sl.v_max_1, sl.v_max_2))), c.v_max)
+        else:
+            vhi = min(sl.v_max_1, c.v_max)
+        lo = np.array([c.v_min, c.a_min, c.j_min])
+        hi_aj = np.array([c.a_max, c.j_max])
+        return float(max((lo - Y).max(), (Y[:, 1:] - hi_aj).max(), (Y[:, 0] - vhi).max(), 0.0))
 
 
 def _l1_violation(s: np.ndarray, v: np.ndarray, b: np.ndarray) -> float:
