@@ -241,3 +241,57 @@ def test_without_a_compiler_the_mpc_falls_back_to_casadi(monkeypatch, tmp_path):
     assert p.engine == "casadi"
     plan = p.plan(PlanningProblem(x0=np.array([0.0, 20.0, 0.0, 0.0]), lead=None, speed_limit=(25.0, 25.0, math.inf)))
     assert plan.status.success and np.all(np.isfinite(plan.states))
+
+
+def _enumerated_optimum(planner, p: PlanningProblem):
+    """Best objective over every crossing stage K, each P(K) solved exactly (no branch-and-bound);
+    None when some P(K) needed the reduced exact penalty (its objective is on another scale)."""
+    lim = planner._limits(p)
+    lead = None if p.lead is None else np.ascontiguousarray(p.lead[1:, :2])
+    ks = [1] if lim[3] == "none" else range(1, CFG.horizon + 2)
+    res = [planner.ocp.solve(p.x0, planner._bounds(lim, k, k), lead) for k in ks]
+    if any(r.penalty < planner.ocp.rho for r in res):
+        return None
+    return min(r.objective for r in res if r.ok)
+
+
+def test_receding_horizon_branch_and_bound_shortcuts_keep_the_global_optimum(monkeypatch):
+    """Warm steps seed the incumbent at the previous crossing (a second warm-started solve after the
+    root) and reuse parents' relaxed solutions; both shortcuts run here, and every warm plan equals
+    the optimum over all crossing stages."""
+    pl = make_planner("mpc", CFG)
+    calls = {"reused": 0, "seeded": 0, "warm_solves": 0}
+    still, solve = pl._still_optimal, pl.ocp.solve
+
+    def counting_still(*a):
+        ok = still(*a)
+        calls["reused"] += ok
+        return ok
+
+    def counting_solve(x0, bounds, lead, warm=None, *rest):
+        calls["warm_solves"] += warm is not None
+        return solve(x0, bounds, lead, warm, *rest)
+
+    monkeypatch.setattr(pl, "_still_optimal", counting_still)
+    monkeypatch.setattr(pl.ocp, "solve", counting_solve)
+    rng = np.random.default_rng(5)
+    n = checked = 0
+    while n < 30:
+        p, _ = sample_problem(rng, CFG, p_change=1.0, overspeed=True)
+        pl.reset()
+        first = pl.plan(p)
+        if first.status.max_slack > 1e-3:
+            continue
+        n += 1
+        q = next_step_problem(p, first.states, CFG.t_d)
+        calls["warm_solves"] = 0
+        w = pl.plan(q)
+        calls["seeded"] += calls["warm_solves"] >= 2
+        if w.status.solver_status != "optimal":
+            continue  # a reduced exact penalty changes the objective's scale
+        ref = _enumerated_optimum(pl, q)
+        if ref is None:
+            continue  # a start so far beyond a bound that some P(K) exhausts double precision at 1e8
+        checked += 1
+        assert w.status.objective <= ref + 1e-7 * max(1.0, abs(ref)), (w.status.objective, ref)
+    assert checked >= 20 and calls["reused"] > 0 and calls["seeded"] > 0, (checked, calls)
