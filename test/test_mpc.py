@@ -293,5 +293,5 @@ def test_receding_horizon_branch_and_bound_shortcuts_keep_the_global_optimum(mon
         if ref is None:
             continue  # a start so far beyond a bound that some P(K) exhausts double precision at 1e8
         checked += 1
-        assert w.status.objective <= ref + 1e-7 * max(1.0, abs(ref)), (w.status.objective, ref)
+        assert abs(w.status.objective - ref) <= 1e-7 * max(1.0, abs(ref)), (w.status.objective, ref)
     assert checked >= 20 and calls["reused"] > 0 and calls["seeded"] > 0, (checked, calls)
