@@ -11,10 +11,10 @@ train:
   width: 256
   depth: 3
   lookahead: [1, 2, 3, 4, 6, 8, 10, 13, 16, 20, 25, 30]
-  lr: 0.0002
+  lr: 0.0001
   lr_final_factor: 0.01
   batch_size: 256
-  epochs: 24
+  epochs: 12
   seed: 0
   max_val: 10000
   gamma: 0.98
