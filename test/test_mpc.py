@@ -117,19 +117,26 @@ def test_speed_limit_drop_is_respected_at_the_position(mpc):
     assert abs(plan.states[-1, 2]) < 0.05     # a_N -> 0
 
 
+def _receding_steps(planner, rng: np.random.Generator, n: int, **sample_kw):
+    """n crash-free random instances: yields the next MPC step q after ``planner`` planned the first
+    one (so the planner holds the warm start for q)."""
+    done = 0
+    while done < n:
+        p, _ = sample_problem(rng, CFG, **sample_kw)
+        planner.reset()
+        first = planner.plan(p)
+        if first.status.max_slack > 1e-3:
+            continue
+        done += 1
+        yield next_step_problem(p, first.states, CFG.t_d)
+
+
 def test_warm_start_same_optimum_fewer_iterations():
     rng = np.random.default_rng(11)
     warm_pl = make_planner("mpc", CFG)
     cold_pl = make_planner("mpc", CFG, warm_start=False)
-    it_w = it_c = n = 0
-    while n < 12:
-        p, _ = sample_problem(rng, CFG)
-        warm_pl.reset()
-        first = warm_pl.plan(p)
-        if first.status.max_slack > 1e-3:
-            continue
-        n += 1
-        q = next_step_problem(p, first.states, CFG.t_d)
+    it_w = it_c = 0
+    for q in _receding_steps(warm_pl, rng, 12):
         w, c = warm_pl.plan(q), cold_pl.plan(q)
         np.testing.assert_allclose(w.states, c.states, atol=1e-4)
         assert abs(w.status.objective - c.status.objective) <= 1e-6 * max(1.0, abs(c.status.objective))
@@ -274,16 +281,8 @@ def test_receding_horizon_branch_and_bound_shortcuts_keep_the_global_optimum(mon
 
     monkeypatch.setattr(pl, "_still_optimal", counting_still)
     monkeypatch.setattr(pl.ocp, "solve", counting_solve)
-    rng = np.random.default_rng(5)
-    n = checked = 0
-    while n < 30:
-        p, _ = sample_problem(rng, CFG, p_change=1.0, overspeed=True)
-        pl.reset()
-        first = pl.plan(p)
-        if first.status.max_slack > 1e-3:
-            continue
-        n += 1
-        q = next_step_problem(p, first.states, CFG.t_d)
+    checked = 0
+    for q in _receding_steps(pl, np.random.default_rng(5), 30, p_change=1.0, overspeed=True):
         calls["warm_solves"] = 0
         w = pl.plan(q)
         calls["seeded"] += calls["warm_solves"] >= 2
