@@ -87,6 +87,8 @@ class MpcPlanner:
         self.engine = self.ocp.engine
         self._base = self.ocp.base_bounds()
         self._stage = np.arange(1, cfg.horizon + 1)
+        self._box_lo = np.array([cfg.v_min, cfg.a_min, cfg.j_min])   # v, a, j (for _true_violation)
+        self._box_hi_aj = np.array([cfg.a_max, cfg.j_max])
         self._prev: Optional[tuple[ConvexResult, int, np.ndarray]] = None  # (result, K, x1 planned)
 
     # ------------------------------------------------------------------ public API
@@ -255,7 +257,7 @@ class MpcPlanner:
 
         # best-first branch-and-bound over K in [1, N+1]
         heap: list[tuple[float, int, int, int]] = [(-math.inf, 0, 1, n + 1)]
-        parents: dict[int, tuple[ConvexResult, int, int]] = {}  # node key -> (parent's result, lo, hi)
+        parents: dict[int, tuple[ConvexResult, float]] = {}  # node key -> (parent's result, its violation)
         counter = 1
         # Only the root relaxation is warm-started (from the previous step's shifted solution);
         # measured: starting a child from its parent's solution costs more iterations than cold.
@@ -264,8 +266,8 @@ class MpcPlanner:
             if lb >= best_obj - self._tol(best_obj):
                 continue
             parent = parents.pop(key, None)
-            if parent is not None and parent[0].penalty >= self.ocp.rho and self._still_optimal(lim, parent, lo, hi):
-                r = parent[0]  # the parent's solution is feasible for this tighter relaxation: its optimum
+            if parent is not None and self._still_optimal(lim, *parent, lo, hi):
+                r = parent[0]
             else:
                 r = solve(lo, hi, warm if key == 0 else None)
             if not r.ok:
@@ -300,25 +302,27 @@ class MpcPlanner:
                 if rk.ok and rk.objective < best_obj:
                     best, k_best, best_obj = rk, k_seed, rk.objective
             split = self._split(k, lo, hi)
+            viol = _l1_violation(r.X[1:, 0], r.X[1:, 1], self._bounds(lim, lo, hi))
             for a, b in ((lo, split), (split + 1, hi)):
                 if a == b and a == k_best:
                     continue  # already solved exactly
                 heapq.heappush(heap, (r.objective, counter, a, b))
-                parents[counter] = (r, lo, hi)
+                parents[counter] = (r, viol)
                 counter += 1
         return best, k_best, n_solves, iters, True
 
-    def _still_optimal(self, lim: tuple, parent: tuple, lo: int, hi: int) -> bool:
-        """Whether the parent's relaxed solution (over [plo, phi] ⊇ [lo, hi]) solves R(lo, hi) too.
+    def _still_optimal(self, lim: tuple, r: ConvexResult, viol: float, lo: int, hi: int) -> bool:
+        """Whether the parent's relaxed solution r (speed/position-row violation ``viol`` in its own
+        range, which contains [lo, hi]) solves R(lo, hi) too.
 
-        R(lo, hi) is R(plo, phi) with tighter speed/position rows; if the parent's solution violates
-        them no more than before, it is feasible at the same objective, hence optimal (measured: about
-        one child in four of a range that cannot be pruned, each a cold solve of 10-35 iterations).
+        R(lo, hi) is the parent's relaxation with tighter speed/position rows; if r violates them no
+        more than before, it is feasible at the same objective, hence optimal (measured: about one
+        child in four of a range that cannot be pruned, each a cold solve of 10-35 iterations).
+        Not for a solution obtained with the reduced exact penalty (another objective scale).
         """
-        r, plo, phi = parent
-        s, v = r.X[1:, 0], r.X[1:, 1]
-        extra = _l1_violation(s, v, self._bounds(lim, lo, hi)) - _l1_violation(s, v, self._bounds(lim, plo, phi))
-        return extra <= 1e-9
+        if r.penalty < self.ocp.rho:
+            return False
+        return _l1_violation(r.X[1:, 0], r.X[1:, 1], self._bounds(lim, lo, hi)) - viol <= 1e-9
 
     def _split(self, k: int, lo: int, hi: int) -> int:
         """Split [lo, hi] into [lo, split] and [split + 1, hi]."""
@@ -346,9 +350,7 @@ class MpcPlanner:
                 s > sl.s_change + _S_TOL, sl.v_max_2, max(sl.v_max_1, sl.v_max_2))), c.v_max)
         else:
             vhi = min(sl.v_max_1, c.v_max)
-        lo = np.array([c.v_min, c.a_min, c.j_min])
-        hi_aj = np.array([c.a_max, c.j_max])
-        return float(max((lo - Y).max(), (Y[:, 1:] - hi_aj).max(), (Y[:, 0] - vhi).max(), 0.0))
+        return float(max((self._box_lo - Y).max(), (Y[:, 1:] - self._box_hi_aj).max(), (Y[:, 0] - vhi).max(), 0.0))
 
 
 def _l1_violation(s: np.ndarray, v: np.ndarray, b: np.ndarray) -> float:
