@@ -107,7 +107,7 @@ _C_SOURCE = r"""
 #define HMAX 1024
 #define CH 64
 typedef float v8 __attribute__((vector_size(32)));                 /* GCC/Clang vector extension */
-typedef float v8u __attribute__((vector_size(32), aligned(4)));    /* the same, unaligned access */
+typedef float v8u __attribute__((vector_size(32), aligned(4), may_alias));  /* unaligned view of floats */
 static void hidden_layer(int H, const float *Wt, const float *b, const float *h, float *g) {
     int nz[HMAX], m = 0;
     for (int j = 0; j < H; ++j) { nz[m] = j; m += h[j] != 0.f; }
@@ -251,6 +251,8 @@ class FastPlanNetX:
     ``dtype`` float32 (default: half the memory traffic) or float64 for the numpy path; ``native``
     (float32 only): run the per-step loop in the compiled C kernel (``_C_SOURCE``), falling back to
     numpy when no compiler is available. Results match the torch model to float rounding (tested).
+    The native path keeps its output buffers in the object: use one instance per thread (as the
+    planner node does: one backend object, plans from one callback group).
     """
 
     def __init__(self, model: PlanNetX, dtype: type = np.float32, keep: float = 1.0, native: bool = False) -> None:
