@@ -87,7 +87,8 @@ def plan_to_msgs(plan: Plan, stamp_ns: int, t_d: float,
 
 
 class PlanMessageBuffer:
-    """Pre-built plan and controls messages, refilled in place for every plan (the planner's hot path).
+    """Pre-built plan and controls messages, refilled in place (the planner node publishes the faster
+    :class:`~msg_adapters.cdr.PlanCdrBuffer` bytes instead; this is the message-object form).
 
     Building 61 ``JointTrajectoryPoint`` objects costs ~250 us in rclpy; writing the values into
     existing ones costs ~15 us. rclpy serializes on ``publish``, so reusing the objects after a

@@ -208,3 +208,38 @@ def test_plan_message_buffer_equals_plan_to_msgs_and_is_reused():
     short = make_planner("brake", OcpConfig(horizon=10)).plan(PlanningProblem(x0=[0.0, 1.0, 0.0, 0.0]))
     with pytest.raises(ValueError, match="plan: expected states"):
         buf.fill(short, 0)
+
+
+def test_plan_cdr_buffer_bytes_are_the_plan_messages():
+    """The planner publishes these bytes: after deserialization (rclpy and rosbags) they are exactly
+    plan_to_msgs' messages, and rosbags re-serializes them to the same bytes (a valid bag payload)."""
+    from rclpy.serialization import deserialize_message
+    from rosbags.typesys import Stores, get_typestore
+    from trajectory_msgs.msg import JointTrajectory
+
+    from plannetx_ros.core.config import OcpConfig
+    from plannetx_ros.core.planners import make_planner
+    from plannetx_ros.core.sampling import sample_problem
+    from plannetx_ros.core.types import Plan, PlanStatus
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    cfg = OcpConfig()
+    mpc = make_planner("mpc", cfg)
+    buf = ma.PlanCdrBuffer(cfg.horizon, cfg.t_d, "road")
+    rng = np.random.default_rng(9)
+    for k in range(6):
+        plan = mpc.plan(sample_problem(rng, cfg)[0])
+        stamp = int(rng.integers(0, 2 ** 50))
+        want = ma.plan_to_msgs(plan, stamp, cfg.t_d)
+        got = buf.fill(plan, stamp)
+        for raw, msg in zip(got, want):
+            assert isinstance(raw, bytes)
+            assert deserialize_message(raw, JointTrajectory) == msg
+            back = ts.deserialize_cdr(raw, "trajectory_msgs/msg/JointTrajectory")
+            assert bytes(ts.serialize_cdr(back, "trajectory_msgs/msg/JointTrajectory")) == raw
+    bad = Plan(np.zeros((cfg.horizon + 1, 4)), np.zeros(cfg.horizon),
+               PlanStatus(planner="x", success=True, solver_status="optimal", solve_time_s=0.0))
+    with pytest.raises(ValueError, match="stamp"):
+        buf.fill(bad, -1)
+    with pytest.raises(ValueError, match="plan: expected states"):
+        buf.fill(make_planner("brake", OcpConfig(horizon=10)).plan(PlanningProblem(x0=[0.0, 1.0, 0.0, 0.0])), 0)

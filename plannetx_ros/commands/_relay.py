@@ -34,7 +34,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     n = cfg.horizon
     plan = Plan(np.zeros((n + 1, 4)), np.zeros(n), PlanStatus(planner="relay", success=True,
                                                              solver_status="optimal", solve_time_s=0.0))
-    msgs = ma.PlanMessageBuffer(n, cfg.t_d, "road")
+    msgs = ma.PlanCdrBuffer(n, cfg.t_d, "road")
     qos = interface_qos(10)
     pub_plan = node.create_publisher(JointTrajectory, PLAN, qos)
     pub_ctrl = node.create_publisher(JointTrajectory, CONTROLS, qos)

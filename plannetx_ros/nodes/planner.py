@@ -68,7 +68,7 @@ class PlannerNode(Node):
             preload = []
         self.runtime = self._runtime_from({})
         self.frame_id = self.get_parameter("frame_id").value
-        self._msgs = ma.PlanMessageBuffer(self.cfg.horizon, self.cfg.t_d, self.frame_id)
+        self._msgs = ma.PlanCdrBuffer(self.cfg.horizon, self.cfg.t_d, self.frame_id)
         self.pool = BackendPool(self.cfg, self.runtime.planner, preload=tuple(preload) or names)
         self.inputs = InputBuffer(self.cfg, self.runtime)
         self.invalid_inputs = 0
@@ -219,7 +219,7 @@ class PlannerNode(Node):
                 plan = braking_fallback(self.cfg, x0, backend, f"backend raised {type(exc).__name__}: {exc}")
         if not (np.all(np.isfinite(plan.states)) and np.all(np.isfinite(plan.controls))):
             plan = braking_fallback(self.cfg, x0, backend, "backend returned NaN/Inf")
-        traj, ctrl = self._msgs.fill(plan, stamp)  # pre-built messages, refilled in place
+        traj, ctrl = self._msgs.fill(plan, stamp)  # serialized once, numbers refilled in place (bytes)
         self.pub_plan.publish(traj)
         self.pub_controls.publish(ctrl)
         self.plans += 1
