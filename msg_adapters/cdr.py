@@ -16,7 +16,7 @@ import numpy as np
 
 from plannetx_ros.core.types import Plan
 
-from .trajectory import DEFAULT_FRAME, JOINT, SNAP_JOINT
+from .trajectory import DEFAULT_FRAME, JOINT, SNAP_JOINT, check_plan_shape
 
 _NS = 1_000_000_000
 _SEC, _NSEC = 0x12345678, 0x0ABCDEF1  # stamp sentinels of the template (unique 4-byte patterns)
@@ -86,12 +86,7 @@ class PlanCdrBuffer:
         self._ctrl = _CdrTrajectory(ts, SNAP_JOINT, str(frame_id), horizon, t_d, 1)
 
     def fill(self, plan: Plan, stamp_ns: int) -> tuple[bytes, bytes]:
-        X, U = plan.states, plan.controls
-        if X.shape != (self.horizon + 1, 4) or U.shape != (self.horizon,):
-            raise ValueError(f"plan: expected states ({self.horizon + 1}, 4) and controls ({self.horizon},), "
-                             f"got {X.shape}, {U.shape}")
-        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
-            raise ValueError("plan: contains NaN or Inf")
+        X, U = check_plan_shape(plan, self.horizon)
         stamp_ns = int(stamp_ns)
         if stamp_ns < 0 or stamp_ns // _NS >= 2 ** 31:
             raise ValueError(f"stamp: {stamp_ns} ns is outside [0, 2^31 s)")

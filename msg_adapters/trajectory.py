@@ -86,6 +86,17 @@ def plan_to_msgs(plan: Plan, stamp_ns: int, t_d: float,
     return traj, ctrl
 
 
+def check_plan_shape(plan: Plan, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """(states, controls) of a plan for ``horizon`` stages; ValueError for another shape or NaN/Inf."""
+    X, U = plan.states, plan.controls
+    if X.shape != (horizon + 1, 4) or U.shape != (horizon,):
+        raise ValueError(f"plan: expected states ({horizon + 1}, 4) and controls ({horizon},), "
+                         f"got {X.shape}, {U.shape}")
+    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
+        raise ValueError("plan: contains NaN or Inf")
+    return X, U
+
+
 class PlanMessageBuffer:
     """Pre-built plan and controls messages, refilled in place (the planner node publishes the faster
     :class:`~msg_adapters.cdr.PlanCdrBuffer` bytes instead; this is the message-object form).
@@ -106,12 +117,7 @@ class PlanMessageBuffer:
 
     def fill(self, plan: Plan, stamp_ns: int) -> tuple[JointTrajectory, JointTrajectory]:
         """The same content as :func:`plan_to_msgs` (for a plan of this horizon), without allocation."""
-        X, U = plan.states, plan.controls
-        if X.shape != (self.horizon + 1, 4) or U.shape != (self.horizon,):
-            raise ValueError(f"plan: expected states ({self.horizon + 1}, 4) and controls ({self.horizon},), "
-                             f"got {X.shape}, {U.shape}")
-        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
-            raise ValueError("plan: contains NaN or Inf")
+        X, U = check_plan_shape(plan, self.horizon)
         stamp = ns_to_time(stamp_ns)
         self._traj.header.stamp = stamp
         self._ctrl.header.stamp = stamp
