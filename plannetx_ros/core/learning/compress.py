@@ -365,6 +365,18 @@ class FastPlanNetX:
         self._lib.plx_plan(stages, self.width, *self._c_head, P.ctypes.data, *self._c_mid, float(P[0, 5]),
                            *self._c_tail)
 
+    def _rollout_c(self, pre: np.ndarray, x0: np.ndarray, P: np.ndarray, stages: int) -> tuple[np.ndarray, np.ndarray]:
+        """The C roll-out of ``stages`` steps from first-layer pre-activations computed in numpy (encoder models)."""
+        pre = np.ascontiguousarray(pre, dtype=np.float32)
+        X = np.empty((stages + 1, 4))
+        X[0] = x0
+        U = np.empty(stages)
+        wx, hw, hb, wo = self._c_static
+        self._lib.plx_rollout(stages, self.width, len(self.hidden), pre.ctypes.data, wx, hw, hb, wo, self.b_out,
+                              self.u_scale, *self._c_dyn, float(P[0, 5]), D_CHANGE_MIN, D_CHANGE_MAX,
+                              X.ctypes.data, U.ctypes.data)
+        return X, U
+
     def plan(self, x0: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Roll-out: X (N+1, 4), U (N,) float64."""
         if self._lib is not None and self._one_call:
@@ -372,15 +384,7 @@ class FastPlanNetX:
             return self._c_X.copy(), self._c_U.copy()
         pre = self._pre(x0, P, self.n)
         if self._lib is not None:
-            pre = np.ascontiguousarray(pre, dtype=np.float32)
-            X = np.empty((self.n + 1, 4))
-            X[0] = x0
-            U = np.empty(self.n)
-            wx, hw, hb, wo = self._c_static
-            self._lib.plx_rollout(self.n, self.width, len(self.hidden), pre.ctypes.data, wx, hw, hb, wo,
-                                  self.b_out, self.u_scale, *self._c_dyn, float(P[0, 5]), D_CHANGE_MIN,
-                                  D_CHANGE_MAX, X.ctypes.data, U.ctypes.data)
-            return X, U
+            return self._rollout_c(pre, x0, P, self.n)
         (a00, a01, a02, a03), (_, a11, a12, a13), (_, _, a22, a23), (_, _, _, a33) = self._a
         b0, b1, b2, b3 = self._b
         s, v, a, j = (float(x) for x in x0)
@@ -402,15 +406,7 @@ class FastPlanNetX:
             return float(self._c_U[0])
         pre = self._pre(x0, P, 1)
         if self._lib is not None:
-            pre = np.ascontiguousarray(pre, dtype=np.float32)
-            X = np.empty((2, 4))
-            X[0] = x0
-            U = np.empty(1)
-            wx, hw, hb, wo = self._c_static
-            self._lib.plx_rollout(1, self.width, len(self.hidden), pre.ctypes.data, wx, hw, hb, wo, self.b_out,
-                                  self.u_scale, *self._c_dyn, float(P[0, 5]), D_CHANGE_MIN, D_CHANGE_MAX,
-                                  X.ctypes.data, U.ctypes.data)
-            return float(U[0])
+            return float(self._rollout_c(pre, x0, P, 1)[1][0])
         return self._control(pre[0], float(x0[0]), float(x0[1]), float(x0[2]), float(x0[3]), float(P[0, 5]))
 
 
