@@ -116,6 +116,16 @@ def test_shipped_backend_safe_on_odd_inputs(backend):
         plan = planner.plan(p)
         assert plan.states.shape == (CFG.horizon + 1, 4) and np.all(np.isfinite(plan.states))
         np.testing.assert_allclose(plan.states[0], p.x0)
+        # the status tells the truth about the boxes and the speed limit
+        X, c = plan.states, CFG
+        lo, hi = np.array([c.v_min, c.a_min, c.j_min]), np.array([c.v_max, c.a_max, c.j_max])
+        box = max(0.0, float(np.max(X[1:, 1:] - hi)), float(np.max(lo - X[1:, 1:])))
+        sl = p.speed_limit
+        vmax = np.where(X[1:, 0] < sl.s_change, sl.v_max_1, sl.v_max_2) if sl.has_change else sl.v_max_1
+        limit = max(0.0, float(np.max(X[1:, 1] - vmax)))
+        assert plan.status.max_violation == pytest.approx(max(box, limit), abs=1e-9)
+        assert ("speed limit" in plan.status.message) == (limit > 1e-3)
+        assert ("boxes" in plan.status.message) == (box > 1e-6)
     with pytest.raises(ValueError, match="lead"):
         planner.plan(PlanningProblem(x0=[0, 10, 0, 0], lead=np.zeros((5, 3))))
     with pytest.raises(ValueError, match="problem"):

@@ -107,3 +107,87 @@ def test_pruning_keeps_the_largest_units(tiny):
     assert half.width == 20 and all(w.shape == (20, 20) for w, _ in half.hidden)
     X, U = half.plan(tiny.x0[0], tiny.P[0])
     assert np.all(np.isfinite(X)) and X.shape == full.plan(tiny.x0[0], tiny.P[0])[0].shape
+
+
+def test_project_control_keeps_the_boxes(rng):
+    from plannetx_ros.core.dynamics import box_limits, project_control, step
+
+    c = CFG
+    lo, hi = box_limits(c.v_min, c.v_max, c.a_min, c.a_max, c.j_min, c.j_max)
+    hits = 0
+    for _ in range(400):
+        x = np.array([0.0, rng.uniform(0, 36), rng.uniform(-5, 3), rng.uniform(-4, 4)])
+        u_raw = rng.normal() * 200
+        u = project_control(u_raw, x, c.t_d, lo, hi)
+        y = step(x, u, c.t_d)
+        assert c.j_min - 1e-9 <= y[3] <= c.j_max + 1e-9  # the jerk box always holds
+        assert c.a_min - 1e-9 <= y[2] <= c.a_max + 1e-9  # reachable from inside the boxes (symmetric jerk box)
+        free = step(x, u_raw, c.t_d)
+        if np.all((free[1:] >= lo - 1e-12) & (free[1:] <= hi + 1e-12)):
+            assert u == u_raw  # nothing to project: unchanged
+        else:
+            hits += 1
+    assert hits > 50  # the draw exercised the clamps
+
+
+@pytest.mark.parametrize("bias", [2.0, -2.0])  # into the upper (a, j) and the lower (v = 0) bounds
+@pytest.mark.parametrize("cls", [PlanNetX, PlanNetXEnc])
+def test_projected_rollout_renderings_agree(cls, bias, tiny):
+    """torch == fused numpy == C kernel == core project_control with the projection on, driven
+    into the bounds by a scaled-up output layer."""
+    from plannetx_ros.core.dynamics import project_control
+
+    torch.manual_seed(5)
+    m = cls(CFG, 48, 2, lookahead=(1, 7), project=True).eval()
+    raw = cls(CFG, 48, 2, lookahead=(1, 7), project=False).eval()
+    with torch.no_grad():
+        m.policy[-1].weight.mul_(5.0)
+        m.policy[-1].bias.fill_(bias)
+    raw.load_state_dict(m.state_dict())
+    x0 = torch.tensor(tiny.x0[:8], dtype=torch.float32)
+    P = torch.tensor(tiny.P[:8], dtype=torch.float32)
+    with torch.inference_mode():
+        X, U = m(x0, P)
+        _, U_raw = raw(x0, P)
+    lo, hi = m.box
+    j = X[:, 1:, 3].numpy()
+    assert np.all(j >= CFG.j_min - 1e-4) and np.all(j <= CFG.j_max + 1e-4)
+    assert not np.allclose(U[:, 0].numpy(), U_raw[:, 0].numpy())  # the projection was active
+    with torch.inference_mode():  # float64 torch for the comparison with the float64 numpy path
+        X64, U64 = m.double()(torch.tensor(tiny.x0[:8]), torch.tensor(tiny.P[:8]))
+    m.float()
+    f64 = fast_model(m, np.float64)
+    f32, nat = fast_model(m, np.float32), fast_model(m, np.float32, native=True)
+    lo_av, hi_av = np.r_[-np.inf, lo[1:]], np.r_[np.inf, hi[1:]]
+    v_mattered = 0
+    for i in range(8):
+        u0 = project_control(float(U_raw[i, 0]), tiny.x0[i], CFG.t_d, lo, hi)
+        assert float(U[i, 0]) == pytest.approx(u0, rel=1e-4, abs=1e-3)
+        # every stage: the control is the core projection of the raw network output at that state
+        pre = f64._pre(tiny.x0[i], tiny.P[i], CFG.horizon)
+        for k in range(CFG.horizon):
+            xk = X64[i, k].numpy()
+            u_raw = f64._control(pre[k], *xk, float(tiny.P[i, 0, 5]))
+            want = project_control(u_raw, xk, CFG.t_d, lo, hi)
+            assert float(U64[i, k]) == pytest.approx(want, rel=1e-9, abs=1e-9)
+            v_mattered += abs(want - project_control(u_raw, xk, CFG.t_d, lo_av, hi_av)) > 1e-6
+        Xf, Uf = f64.plan(tiny.x0[i], tiny.P[i])
+        np.testing.assert_allclose(Uf, U64[i].numpy(), rtol=1e-8, atol=1e-8)
+        np.testing.assert_allclose(Xf, X64[i].numpy(), rtol=1e-8, atol=1e-8)
+        assert f64.first_control(tiny.x0[i], tiny.P[i]) == pytest.approx(Uf[0], rel=1e-9, abs=1e-9)
+        if nat.native:  # float32 weights in both (the kernel's accumulation order differs)
+            Xr, Ur = f32.plan(tiny.x0[i], tiny.P[i])
+            Xn, Un = nat.plan(tiny.x0[i], tiny.P[i])
+            np.testing.assert_allclose(Un, Ur, rtol=1e-4, atol=2e-3)
+            np.testing.assert_allclose(Xn, Xr, rtol=1e-4, atol=2e-3)
+            assert nat.first_control(tiny.x0[i], tiny.P[i]) == pytest.approx(Ur[0], rel=1e-4, abs=2e-3)
+    assert v_mattered > 0 or bias > 0  # braking: the speed bound changed some controls
+
+
+def test_train_config_project_field():
+    assert TrainConfig(project=True).project is True
+    with pytest.raises(ValueError, match="TrainConfig.project"):
+        TrainConfig(project="yes")
+    with pytest.raises(ValueError, match="TrainConfig.project"):
+        TrainConfig(model="bc", project=True)
+    assert build_for(TrainConfig(project=True, width=16, depth=1), CFG).project is True

@@ -17,7 +17,7 @@ from typing import Optional
 import numpy as np
 import torch
 
-from ..dynamics import discrete_matrices
+from ..dynamics import discrete_matrices, project_control
 from .models import BC, PlanNetX, PlanNetXEnc
 from .normalize import D_CHANGE_MAX, D_CHANGE_MIN
 
@@ -139,7 +139,7 @@ static void hidden_layer(int H, const float *Wt, const float *b, const float *h,
 }
 void plx_rollout(int n, int H, int nh, const float *pre, const float *wx, const float *hw, const float *hb,
                  const float *wo, double bo, double u_scale, const double *A, const double *B, double sc,
-                 double dmin, double dmax, double *X, double *U) {
+                 double dmin, double dmax, const double *box, double *X, double *U) {
     float h[HMAX], g[HMAX];
     double x[4] = {X[0], X[1], X[2], X[3]};
     for (int k = 0; k < n; ++k) {
@@ -161,7 +161,13 @@ void plx_rollout(int n, int H, int nh, const float *pre, const float *wx, const 
         double u = ((double)acc + bo) * u_scale;
         double y[4];
         for (int r = 0; r < 4; ++r)
-            y[r] = A[4 * r] * x[0] + A[4 * r + 1] * x[1] + A[4 * r + 2] * x[2] + A[4 * r + 3] * x[3] + B[r] * u;
+            y[r] = A[4 * r] * x[0] + A[4 * r + 1] * x[1] + A[4 * r + 2] * x[2] + A[4 * r + 3] * x[3];
+        if (box)  /* dynamics.project_control: next v, a, j into [lo, hi] = box[0..2], box[3..5]; j last */
+            for (int r = 1; r < 4; ++r) {
+                const double low = (box[r - 1] - y[r]) / B[r], high = (box[r + 2] - y[r]) / B[r];
+                u = u < low ? low : (u > high ? high : u);
+            }
+        for (int r = 0; r < 4; ++r) y[r] += B[r] * u;
         memcpy(x, y, sizeof x);
         U[k] = u;
         memcpy(X + 4 * (k + 1), x, sizeof x);
@@ -173,7 +179,7 @@ void plx_rollout(int n, int H, int nh, const float *pre, const float *wx, const 
 void plx_plan(int n, int H, int nh, int nl, const double *P, const int *look, const double *t, const float *wp,
               const float *c1, const float *wx, const float *hw, const float *hb, const float *wo, double bo,
               double u_scale, const double *A, const double *B, double sc, double dmin, double dmax,
-              double *X, double *U, float *pre) {
+              const double *box, double *X, double *U, float *pre) {
     float f[6 + 2 * 64];
     const int nf = 6 + 2 * nl;
     for (int k = 0; k < n; ++k) {
@@ -192,7 +198,7 @@ void plx_plan(int n, int H, int nh, int nl, const double *P, const int *look, co
             for (int i = 0; i < H; ++i) o[i] += fc * w[i];
         }
     }
-    plx_rollout(n, H, nh, pre, wx, hw, hb, wo, bo, u_scale, A, B, sc, dmin, dmax, X, U);
+    plx_rollout(n, H, nh, pre, wx, hw, hb, wo, bo, u_scale, A, B, sc, dmin, dmax, box, X, U);
 }
 """
 # no -ffast-math: it links crtfastmath.o, which sets flush-to-zero for the whole process
@@ -235,9 +241,9 @@ def _native():
         lib = ctypes.CDLL(str(target))
         vp, i, d = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
         lib.plx_rollout.restype = None
-        lib.plx_rollout.argtypes = [i, i, i, vp, vp, vp, vp, vp, d, d, vp, vp, d, d, d, vp, vp]
+        lib.plx_rollout.argtypes = [i, i, i, vp, vp, vp, vp, vp, d, d, vp, vp, d, d, d, vp, vp, vp]
         lib.plx_plan.restype = None
-        lib.plx_plan.argtypes = [i, i, i, i, vp, vp, vp, vp, vp, vp, vp, vp, vp, d, d, vp, vp, d, d, d, vp, vp, vp]
+        lib.plx_plan.argtypes = [i, i, i, i, vp, vp, vp, vp, vp, vp, vp, vp, vp, d, d, vp, vp, d, d, d, vp, vp, vp, vp]
         _C_LIB = lib
     except OSError as exc:
         log.warning("fused C roll-out unavailable (%s); using the numpy roll-out", exc)
@@ -297,6 +303,9 @@ class FastPlanNetX:
         a_d, b_d = discrete_matrices(self.t_d)
         self._a = [[float(a_d[i, j]) for j in range(4)] for i in range(4)]
         self._b = [float(v) for v in b_d]
+        # box projection of each control (models.PlanNetX.project): bounds of the next v, a, j
+        self.project = bool(getattr(model, "project", False))
+        self._box = np.concatenate(model.box) if self.project else None
         self.width = int(self.c1.size)
         self._lib = _native() if (native and dtype == np.float32 and self.width <= 1024) else None
         self._one_call = False
@@ -314,6 +323,8 @@ class FastPlanNetX:
             ptr = lambda a: ctypes.c_void_p(a.ctypes.data)  # noqa: E731
             self._c_static = (ptr(self._c_wx), ptr(self._c_hw), ptr(self._c_hb), ptr(self._c_wo))
             self._c_dyn = (ptr(self._c_a), ptr(self._c_b))
+            self._c_box = None if self._box is None else np.ascontiguousarray(self._box, dtype=np.float64)
+            c_box = None if self._c_box is None else ptr(self._c_box)
             # one-call path (no encoder): parameter features, first layer and roll-out in C, with
             # every pointer but P's prepared here (per-call Python work is what the policy time is made of)
             self._one_call = self.encoder is None and len(self.lookahead) <= 64
@@ -328,7 +339,7 @@ class FastPlanNetX:
                 self._c_head = (len(self.hidden), len(self.lookahead))
                 self._c_mid = (ptr(self._c_look), ptr(self._c_t), ptr(self._c_wp), ptr(self._c_c1), *self._c_static,
                                self.b_out, self.u_scale, *self._c_dyn)
-                self._c_tail = (D_CHANGE_MIN, D_CHANGE_MAX, ptr(self._c_X), ptr(self._c_U), ptr(self._c_pre))
+                self._c_tail = (D_CHANGE_MIN, D_CHANGE_MAX, c_box, ptr(self._c_X), ptr(self._c_U), ptr(self._c_pre))
         self.native = self._lib is not None
 
     def _param_features(self, P: np.ndarray, stages: int) -> np.ndarray:
@@ -374,7 +385,7 @@ class FastPlanNetX:
         wx, hw, hb, wo = self._c_static
         self._lib.plx_rollout(stages, self.width, len(self.hidden), pre.ctypes.data, wx, hw, hb, wo, self.b_out,
                               self.u_scale, *self._c_dyn, float(P[0, 5]), D_CHANGE_MIN, D_CHANGE_MAX,
-                              X.ctypes.data, U.ctypes.data)
+                              None if self._c_box is None else self._c_box.ctypes.data, X.ctypes.data, U.ctypes.data)
         return X, U
 
     def plan(self, x0: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -391,10 +402,16 @@ class FastPlanNetX:
         sc = float(P[0, 5])
         xs = [(s, v, a, j)]
         us = []
+        box = self._box
         for k in range(self.n):
             u = self._control(pre[k], s, v, a, j, sc)
-            s, v, a, j = (a00 * s + a01 * v + a02 * a + a03 * j + b0 * u, a11 * v + a12 * a + a13 * j + b1 * u,
-                          a22 * a + a23 * j + b2 * u, a33 * j + b3 * u)
+            s, v, a, j = (a00 * s + a01 * v + a02 * a + a03 * j, a11 * v + a12 * a + a13 * j, a22 * a + a23 * j,
+                          a33 * j)
+            if box is not None:  # dynamics.project_control, with the free response already computed
+                for low, high in (((box[0] - v) / b1, (box[3] - v) / b1), ((box[1] - a) / b2, (box[4] - a) / b2),
+                                  ((box[2] - j) / b3, (box[5] - j) / b3)):
+                    u = low if u < low else (high if u > high else u)
+            s, v, a, j = s + b0 * u, v + b1 * u, a + b2 * u, j + b3 * u
             xs.append((s, v, a, j))
             us.append(u)
         return np.array(xs), np.array(us)
@@ -407,7 +424,10 @@ class FastPlanNetX:
         pre = self._pre(x0, P, 1)
         if self._lib is not None:
             return float(self._rollout_c(pre, x0, P, 1)[1][0])
-        return self._control(pre[0], float(x0[0]), float(x0[1]), float(x0[2]), float(x0[3]), float(P[0, 5]))
+        u = self._control(pre[0], float(x0[0]), float(x0[1]), float(x0[2]), float(x0[3]), float(P[0, 5]))
+        if self._box is not None:
+            u = project_control(u, x0, self.t_d, self._box[:3], self._box[3:])
+        return u
 
 
 class FastBC:

@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from ..config import OcpConfig
-from ..dynamics import discrete_matrices
+from ..dynamics import box_limits, discrete_matrices
 from .normalize import (D_CHANGE_MAX, D_CHANGE_MIN, N_STAGE, control_scale, stage_normalizer)
 
 MODEL_CLASSES = ("PlanNetX", "PlanNetXEnc", "BC")
@@ -56,6 +56,7 @@ class _Base(nn.Module):
         self.register_buffer("feat_scale", torch.tensor(norm.scale, dtype=torch.float32))
         self.register_buffer("feat_offset", torch.tensor(norm.offset, dtype=torch.float32))
         self.u_scale = float(control_scale(cfg))
+        self.box = box_limits(cfg.v_min, cfg.v_max, cfg.a_min, cfg.a_max, cfg.j_min, cfg.j_max)
 
     def dyn(self, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
         """A_d^T (4, 4) and B_d (4,) of the core dynamics in ``dtype`` (cached; not parameters, so a
@@ -81,12 +82,16 @@ class PlanNetX(_Base):
     parameters [s_lead_{k+m} - s_k, v_lead_{k+m}] (index clamped to N) are appended to the stage
     features, so the policy can see a cut-in coming. They cost nothing per step at inference:
     they are parameter-only except for the -s_k shift (see ``compress.FastPlanNetX``).
+    ``project``: clamp each control so the next state stays in the OCP's v, a, j boxes
+    (:func:`plannetx_ros.core.dynamics.project_control`; the jerk box then always holds, as in the
+    MPC, where it is hard). Off in checkpoints from before the option.
     """
 
     def __init__(self, cfg: OcpConfig, width: int = 256, depth: int = 3,
-                 lookahead: tuple[int, ...] | list[int] = ()) -> None:
+                 lookahead: tuple[int, ...] | list[int] = (), project: bool = False) -> None:
         super().__init__(cfg)
         self.width, self.depth = width, depth
+        self.project = bool(project)
         self.lookahead = tuple(int(m) for m in lookahead)
         if any(m < 1 or m > cfg.horizon for m in self.lookahead):
             raise ValueError(f"lookahead offsets must be in [1, horizon={cfg.horizon}], got {self.lookahead}")
@@ -121,10 +126,21 @@ class PlanNetX(_Base):
             if z is not None:
                 f = torch.cat([f, z[:, k]], dim=1)
             u = self.policy(f)[:, 0] * self.u_scale
-            x = x @ a_t + u[:, None] * b_d
+            free = x @ a_t
+            if self.project:
+                u = self.project_control(u, free, b_d)
+            x = free + u[:, None] * b_d
             xs.append(x)
             us.append(u)
         return torch.stack(xs, dim=1), torch.stack(us, dim=1)
+
+    def project_control(self, u: torch.Tensor, free: torch.Tensor, b_d: torch.Tensor) -> torch.Tensor:
+        """Torch rendering of ``dynamics.project_control``: u (B,) given the free response
+        free = A_d x (B, 4); the clamps in the order v, a, j (the last one wins)."""
+        lo, hi = self.box
+        for r in (1, 2, 3):
+            u = torch.clamp(u, (lo[r - 1] - free[:, r]) / b_d[r], (hi[r - 1] - free[:, r]) / b_d[r])
+        return u
 
 
 class PlanNetXEnc(PlanNetX):
@@ -134,9 +150,10 @@ class PlanNetXEnc(PlanNetX):
     N_TOKEN = 7  # s_lead - s0, v_lead, a_lead, v_max_1, v_max_2, clip(s_change - s0), t
 
     def __init__(self, cfg: OcpConfig, width: int = 256, depth: int = 3, emb: int = 32, heads: int = 4,
-                 layers: int = 3, ff: int = 64, lookahead: tuple[int, ...] | list[int] = ()) -> None:
+                 layers: int = 3, ff: int = 64, lookahead: tuple[int, ...] | list[int] = (),
+                 project: bool = False) -> None:
         self.emb, self.heads, self.layers, self.ff = emb, heads, layers, ff
-        super().__init__(cfg, width, depth, lookahead)
+        super().__init__(cfg, width, depth, lookahead, project)
         self.embed = nn.Linear(self.N_TOKEN, emb)
         self.pos = nn.Parameter(torch.zeros(cfg.horizon, emb))
         nn.init.normal_(self.pos, std=0.02)
@@ -202,9 +219,11 @@ def model_args(model: nn.Module) -> dict[str, Any]:
     """Constructor arguments (besides cfg) of a model."""
     if isinstance(model, PlanNetXEnc):
         return {"width": model.width, "depth": model.depth, "emb": model.emb, "heads": model.heads,
-                "layers": model.layers, "ff": model.ff, "lookahead": list(model.lookahead)}
+                "layers": model.layers, "ff": model.ff, "lookahead": list(model.lookahead),
+                "project": model.project}
     if isinstance(model, PlanNetX):
-        return {"width": model.width, "depth": model.depth, "lookahead": list(model.lookahead)}
+        return {"width": model.width, "depth": model.depth, "lookahead": list(model.lookahead),
+                "project": model.project}
     return {"width": model.width, "depth": model.depth}
 
 

@@ -46,7 +46,10 @@ class TrainConfig:
     lr: Adam learning rate, cosine-annealed to lr * lr_final_factor over ``epochs``;
     batch_size; epochs; seed; max_train/max_val: use at most that many instances (0 = all);
     lookahead: PlanNetX look-ahead stage offsets (empty = the paper's stage-wise input); gamma: loss discount; threads: torch threads; time_budget_s: stop after this wall time (0 = none);
-    init_from: checkpoint whose weights initialise the model (fine-tuning; same class and arguments).
+    init_from: checkpoint whose weights initialise the model (fine-tuning; same class and arguments,
+    except ``project``, which changes no weight);
+    project: clamp the learned controls to the OCP's v, a, j boxes in the roll-out (PlanNetX models;
+    see ``models.PlanNetX``).
     """
 
     model: str = "plannetx"
@@ -71,6 +74,7 @@ class TrainConfig:
     threads: int = 1
     time_budget_s: float = 0.0
     init_from: str = ""
+    project: bool = False
 
     def __post_init__(self) -> None:
         if self.model not in BACKENDS:
@@ -94,6 +98,10 @@ class TrainConfig:
         object.__setattr__(self, "lookahead", tuple(int(m) for m in self.lookahead))
         if self.lookahead and self.model == "bc":
             raise ValueError("TrainConfig.lookahead applies to plannetx, plannetx_enc, plannetx_lu, not bc")
+        if not isinstance(self.project, bool):
+            raise ValueError(f"TrainConfig.project must be true or false, got {self.project!r}")
+        if self.project and self.model == "bc":
+            raise ValueError("TrainConfig.project applies to plannetx, plannetx_enc, plannetx_lu, not bc")
         if self.time_budget_s < 0:
             raise ValueError(f"TrainConfig.time_budget_s must be >= 0, got {self.time_budget_s}")
 
@@ -118,8 +126,8 @@ def build_for(tcfg: TrainConfig, cfg: OcpConfig) -> torch.nn.Module:
         return BC(cfg, width=tcfg.width, depth=tcfg.depth)
     if tcfg.model == "plannetx_enc":
         return PlanNetXEnc(cfg, width=tcfg.width, depth=tcfg.depth, emb=tcfg.emb, heads=tcfg.heads,
-                           layers=tcfg.layers, lookahead=tcfg.lookahead)
-    return PlanNetX(cfg, width=tcfg.width, depth=tcfg.depth, lookahead=tcfg.lookahead)
+                           layers=tcfg.layers, lookahead=tcfg.lookahead, project=tcfg.project)
+    return PlanNetX(cfg, width=tcfg.width, depth=tcfg.depth, lookahead=tcfg.lookahead, project=tcfg.project)
 
 
 def _model_args_of(model: torch.nn.Module) -> dict:
@@ -186,8 +194,9 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
         from .checkpoint import load_checkpoint
 
         init, init_meta = load_checkpoint(tcfg.init_from, cfg)
-        if type(init) is not type(model) or init_meta["model_args"] != {**init_meta["model_args"],
-                                                                        **_model_args_of(model)}:
+        shape_args = lambda a: {k: v for k, v in a.items() if k != "project"}  # noqa: E731
+        if type(init) is not type(model) or shape_args(init_meta["model_args"]) != shape_args(
+                {**init_meta["model_args"], **_model_args_of(model)}):
             raise ValueError(f"TrainConfig.init_from: {tcfg.init_from} holds a {init_meta['model_class']} "
                              f"{init_meta['model_args']}, not this run's {type(model).__name__} {_model_args_of(model)}")
         model.load_state_dict(init.state_dict())
@@ -198,7 +207,9 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
     last = out / "last.pt"
     if last.exists():
         state = torch.load(last, map_location="cpu", weights_only=False)
-        same = {k: v for k, v in state["train_config"].items() if k != "time_budget_s"} == \
+        # fields added since the run began compare at their default value
+        stored = {**dataclasses.asdict(TrainConfig()), **state["train_config"]}
+        same = {k: v for k, v in stored.items() if k != "time_budget_s"} == \
             {k: v for k, v in dataclasses.asdict(tcfg).items() if k != "time_budget_s"}
         if not same or state["ocp_config_hash"] != cfg.config_hash():
             raise ValueError(f"{out}: existing run has another training config or OcpConfig (only "

@@ -12,7 +12,10 @@ roll-out (the paper only uses BC's first control). A non-finite network output (
 possible far outside the training distribution) gives the safe braking plan with
 ``success=False`` and ``fallback_used=True``. The plan is not checked against the constraints
 (the network imitates them); ``status.max_slack`` reports the largest safety-distance violation
-[m] of the plan against the given lead prediction.
+[m] of the plan against the given lead prediction, ``status.max_violation`` the largest violation
+of the v, a, j boxes and of the speed limit (the MPC's hard rows) [SI units], and the message says
+which. Checkpoints trained with ``project`` clamp every control so that the jerk box always holds
+(and the v, a boxes whenever the jerk box allows: see ``dynamics.project_control``).
 """
 from __future__ import annotations
 
@@ -77,6 +80,8 @@ class LearnedPlanner:
         self._params = problem_params
         self._fast = fast_model(self.model, np.float32 if dtype == "float32" else np.float64, keep,
                                 native=(engine == "native"))
+        self._box_lo = np.array([cfg.v_min, cfg.a_min, cfg.j_min])
+        self._box_hi = np.array([cfg.v_max, cfg.a_max, cfg.j_max])
 
     def reset(self) -> None:
         """Stateless: nothing to forget."""
@@ -120,14 +125,23 @@ class LearnedPlanner:
                                 message="safe braking plan: non-finite network output")
             return Plan(X, U, status)
         slack = 0.0
+        v = X[1:, 1]
         if problem.lead is not None:
             c = self.config
-            v = X[1:, 1]
             need = np.maximum((v * v - problem.lead[1:, 1] ** 2) / (2 * c.a_brake) + v * c.t_brake, c.d_min)
             slack = max(0.0, float(np.max(need - (problem.lead[1:, 0] - X[1:, 0]))))
+        box = max(float(np.max(X[1:, 1:] - self._box_hi)), float(np.max(self._box_lo - X[1:, 1:])))
+        limit = float(np.max(v - np.where(X[1:, 0] < P[1:, 5], P[1:, 3], P[1:, 4])))
+        problems = []
+        if slack > 1e-3:
+            problems.append(f"plan violates the safety distance by up to {slack:.3f} m")
+        if box > 1e-6:
+            problems.append(f"plan leaves the v/a/j boxes by up to {box:.3g}")
+        if limit > 1e-3:
+            problems.append(f"plan exceeds the speed limit by up to {limit:.3f} m/s")
         status = PlanStatus(planner=self.name, success=True, solver_status="network",
-                            solve_time_s=time.perf_counter() - t0, message="ok" if slack <= 1e-3 else
-                            f"plan violates the safety distance by up to {slack:.3f} m", max_slack=slack)
+                            solve_time_s=time.perf_counter() - t0, message="; ".join(problems) or "ok",
+                            max_slack=slack, max_violation=max(0.0, box, limit))
         return Plan(X, U, status)
 
 
