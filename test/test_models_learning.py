@@ -191,3 +191,20 @@ def test_train_config_project_field():
     with pytest.raises(ValueError, match="TrainConfig.project"):
         TrainConfig(model="bc", project=True)
     assert build_for(TrainConfig(project=True, width=16, depth=1), CFG).project is True
+
+
+def test_enc_initialised_from_a_policy_plans_exactly_like_it(tiny):
+    from plannetx_ros.core.learning.train import init_enc_from_policy
+
+    torch.manual_seed(6)
+    src = PlanNetX(CFG, 32, 2, lookahead=(1, 5)).eval()
+    enc = PlanNetXEnc(CFG, 32, 2, lookahead=(1, 5)).eval()
+    init_enc_from_policy(enc, src, "test")
+    x0, P = torch.tensor(tiny.x0[:6]), torch.tensor(tiny.P[:6])
+    with torch.no_grad():
+        Xa, Ua = src.double()(x0, P)
+        Xb, Ub = enc.double()(x0, P)
+        assert float(enc.encode(x0, P).abs().max()) > 0  # the encoder is live, only its columns are zero
+    np.testing.assert_allclose(Ub.numpy(), Ua.numpy(), rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="lookahead"):
+        init_enc_from_policy(PlanNetXEnc(CFG, 32, 2, lookahead=(2,)), src, "test")

@@ -47,7 +47,8 @@ class TrainConfig:
     batch_size; epochs; seed; max_train/max_val: use at most that many instances (0 = all);
     lookahead: PlanNetX look-ahead stage offsets (empty = the paper's stage-wise input); gamma: loss discount; threads: torch threads; time_budget_s: stop after this wall time (0 = none);
     init_from: checkpoint whose weights initialise the model (fine-tuning; same class and arguments,
-    except ``project``, which changes no weight);
+    except ``project``, which changes no weight; a PlanNetX checkpoint may also start a PlanNetXEnc
+    of the same width, depth and look-ahead: see ``init_enc_from_policy``);
     project: clamp the learned controls to the OCP's v, a, j boxes in the roll-out (PlanNetX models;
     see ``models.PlanNetX``).
     """
@@ -150,6 +151,26 @@ def loss_fn(backend: str, model: torch.nn.Module, x0: torch.Tensor, P: torch.Ten
     return ((Xh[:, 1:] - X[:, 1:]).pow(2).sum(2) * w).sum(1).mean() / n
 
 
+def init_enc_from_policy(model: PlanNetXEnc, init: PlanNetX, source: str = "") -> None:
+    """Start a PlanNetXEnc from a trained PlanNetX: the policy weights copied, the first layer's
+    columns for the latent z set to zero, so the new model computes exactly the PlanNetX plan
+    and training only adds what the encoder contributes. The encoder keeps its random init.
+    Needs the same width, depth and look-ahead; ValueError otherwise."""
+    if (init.width, init.depth, init.lookahead) != (model.width, model.depth, model.lookahead):
+        raise ValueError(f"TrainConfig.init_from: {source} is a PlanNetX with width {init.width}, depth "
+                         f"{init.depth}, lookahead {list(init.lookahead)}; this PlanNetXEnc needs width "
+                         f"{model.width}, depth {model.depth}, lookahead {list(model.lookahead)}")
+    src = init.policy.state_dict()
+    dst = model.policy.state_dict()
+    w = dst["0.weight"].clone()
+    n_in = src["0.weight"].shape[1]
+    w[:, :n_in] = src["0.weight"]
+    w[:, n_in:] = 0.0
+    src["0.weight"] = w
+    model.policy.load_state_dict(src)
+    log.info("PlanNetXEnc initialised from the PlanNetX policy of %s (latent columns zero)", source)
+
+
 def _tensors(data: ds.ExpertData) -> tuple[torch.Tensor, ...]:
     f = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
     return f(data.x0), f(data.P), f(data.X), f(data.U)
@@ -194,12 +215,16 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
         from .checkpoint import load_checkpoint
 
         init, init_meta = load_checkpoint(tcfg.init_from, cfg)
-        shape_args = lambda a: {k: v for k, v in a.items() if k != "project"}  # noqa: E731
-        if type(init) is not type(model) or shape_args(init_meta["model_args"]) != shape_args(
-                {**init_meta["model_args"], **_model_args_of(model)}):
-            raise ValueError(f"TrainConfig.init_from: {tcfg.init_from} holds a {init_meta['model_class']} "
-                             f"{init_meta['model_args']}, not this run's {type(model).__name__} {_model_args_of(model)}")
-        model.load_state_dict(init.state_dict())
+        if type(init) is PlanNetX and type(model) is PlanNetXEnc:
+            init_enc_from_policy(model, init, tcfg.init_from)
+        else:
+            shape_args = lambda a: {k: v for k, v in a.items() if k != "project"}  # noqa: E731
+            if type(init) is not type(model) or shape_args(init_meta["model_args"]) != shape_args(
+                    {**init_meta["model_args"], **_model_args_of(model)}):
+                raise ValueError(f"TrainConfig.init_from: {tcfg.init_from} holds a {init_meta['model_class']} "
+                                 f"{init_meta['model_args']}, not this run's {type(model).__name__} "
+                                 f"{_model_args_of(model)}")
+            model.load_state_dict(init.state_dict())
     opt = torch.optim.Adam(model.parameters(), lr=tcfg.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=tcfg.epochs, eta_min=tcfg.lr * tcfg.lr_final_factor)
     gen = torch.Generator().manual_seed(tcfg.seed)
