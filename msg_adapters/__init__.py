@@ -8,7 +8,7 @@ from .stamps import ns_to_time, time_to_ns, duration_to_s, s_to_duration, clock_
 from .trajectory import (JOINT, SNAP_JOINT, DEFAULT_FRAME, state_to_msg, msg_to_state, lead_to_msg,
                          msg_to_lead, plan_to_msgs, msg_to_plan_states, msg_to_controls, msg_stamp_ns,
                          PlanMessageBuffer)
-from .cdr import PlanCdrBuffer
+from .cdr import LeadCdrDecoder, PlanCdrBuffer
 from .speed_limit import SPEED_LIMIT_LABEL, speed_limit_to_msg, msg_to_speed_limit
 from .diagnostics import (PLANNER_STATUS_NAME, PLAYER_STATUS_NAME, LOGGER_STATUS_NAME, status_to_msg,
                           msg_to_status, diagnostic_msg, msg_to_diagnostics)
@@ -16,7 +16,7 @@ from .diagnostics import (PLANNER_STATUS_NAME, PLAYER_STATUS_NAME, LOGGER_STATUS
 __all__ = [
     "ns_to_time", "time_to_ns", "duration_to_s", "s_to_duration", "clock_msg", "clock_to_ns",
     "JOINT", "SNAP_JOINT", "DEFAULT_FRAME", "state_to_msg", "msg_to_state", "lead_to_msg", "msg_to_lead",
-    "plan_to_msgs", "msg_to_plan_states", "msg_to_controls", "msg_stamp_ns", "PlanMessageBuffer", "PlanCdrBuffer",
+    "plan_to_msgs", "msg_to_plan_states", "msg_to_controls", "msg_stamp_ns", "PlanMessageBuffer", "PlanCdrBuffer", "LeadCdrDecoder",
     "SPEED_LIMIT_LABEL", "speed_limit_to_msg", "msg_to_speed_limit",
     "PLANNER_STATUS_NAME", "PLAYER_STATUS_NAME", "LOGGER_STATUS_NAME", "status_to_msg", "msg_to_status",
     "diagnostic_msg", "msg_to_diagnostics",

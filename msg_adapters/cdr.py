@@ -10,6 +10,7 @@ message :class:`PlanMessageBuffer` would publish (tested byte for byte and after
 """
 from __future__ import annotations
 
+import struct
 from typing import Any
 
 import numpy as np
@@ -91,3 +92,107 @@ class PlanCdrBuffer:
         if stamp_ns < 0 or stamp_ns // _NS >= 2 ** 31:
             raise ValueError(f"stamp: {stamp_ns} ns is outside [0, 2^31 s)")
         return self._traj.fill(X, stamp_ns), self._ctrl.fill(U, stamp_ns)
+
+
+_CDR_LE = b"\x00\x01\x00\x00"
+_U32, _U32X2, _U32X3 = struct.Struct("<I"), struct.Struct("<II"), struct.Struct("<III")
+
+
+def _point_layout(n_points: int, phase: int, fields: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Byte offsets, relative to the first point, of the sequence counts (n, 4), the doubles
+    (n, fields) and time_from_start (n, 2) of ``n_points`` JointTrajectoryPoints holding ``fields``
+    one-value sequences (positions, velocities, ...) and empty others; ``phase`` = offset of the
+    first point modulo 8, counted from the end of the 4-byte encapsulation header (CDR alignment)."""
+    counts = np.empty((n_points, 4), dtype=np.int64)
+    values = np.empty((n_points, fields), dtype=np.int64)
+    times = np.empty((n_points, 2), dtype=np.int64)
+    o = 0
+    for k in range(n_points):
+        for f in range(4):
+            o += -(phase + o) % 4
+            counts[k, f] = o
+            o += 4
+            if f < fields:
+                o += -(phase + o) % 8
+                values[k, f] = o
+                o += 8
+        o += -(phase + o) % 4
+        times[k] = (o, o + 4)
+        o += 8
+    return counts, values, times
+
+
+class LeadCdrDecoder:
+    """``decode(raw) -> (lead (N+1, 3) or None, stamp_ns)``, or ``None`` when the bytes are not in
+    the layout :func:`~msg_adapters.trajectory.lead_to_msg` produces (the caller then deserializes and
+    uses ``msg_to_lead``, which also interpolates other time grids and names every error).
+
+    The planner's hot path: rclpy's ``deserialize_message`` of a 31-point lead prediction plus
+    ``msg_to_lead`` costs ~0.6 ms per cycle on this machine; this reads the numbers straight from the
+    wire CDR of a ``raw=True`` subscription with a few vectorised gathers (offsets precomputed for
+    both 8-byte phases of the point block). It accepts a message only if it passes the same checks
+    as ``msg_to_lead`` on the stage grid (joint, counts, finite values, speed >= 0, stamps), so the
+    result is identical (tested).
+    """
+
+    def __init__(self, horizon: int, t_d: float) -> None:
+        if horizon < 1 or not (np.isfinite(t_d) and t_d > 0):
+            raise ValueError(f"LeadCdrDecoder: horizon must be >= 1 and t_d > 0, got {horizon}, {t_d}")
+        from .trajectory import _T_TOL
+
+        self.n_points = int(horizon) + 1
+        self._joint = JOINT.encode() + b"\x00"
+        grid = np.arange(self.n_points) * float(t_d)
+        self._t_lo, self._t_hi = grid - _T_TOL, grid + _T_TOL
+        self._want_counts = np.tile(np.array([1, 1, 1, 0], dtype="<u4"), (self.n_points, 1))
+        self._layouts = {}
+        for phase in (0, 4):
+            counts, values, times = _point_layout(self.n_points, phase, 3)
+            byte = np.arange(4)
+            self._layouts[phase] = ((counts[..., None] + byte).reshape(-1),
+                                    (values[..., None] + np.arange(8)).reshape(-1),
+                                    (times[..., None] + byte).reshape(-1), int(times[-1, 1] + 4))
+
+    def decode(self, raw: bytes) -> "tuple[np.ndarray | None, int] | None":
+        """See the class docstring. Never raises for any input bytes."""
+        try:
+            return self._decode(bytes(raw))
+        except (struct.error, ValueError, IndexError, TypeError):  # truncated or foreign: the full path judges
+            return None
+
+    def _decode(self, b: bytes) -> "tuple[np.ndarray | None, int] | None":
+        if b[:4] != _CDR_LE:
+            return None
+        sec, nsec, flen = _U32X3.unpack_from(b, 4)
+        if sec >= 2 ** 31 or nsec >= _NS:
+            return None
+        o = 16 + flen
+        o += -(o - 4) % 4
+        n_joints, jlen = _U32X2.unpack_from(b, o)
+        if n_joints != 1 or b[o + 8:o + 8 + jlen] != self._joint:
+            return None
+        o += 8 + jlen
+        o += -(o - 4) % 4
+        n = _U32.unpack_from(b, o)[0]
+        o += 4
+        stamp = sec * _NS + nsec
+        if n == 0:
+            return None, stamp
+        if n != self.n_points:
+            return None
+        counts, values, times, end = self._layouts[(o - 4) % 8]
+        if len(b) < o + end:
+            return None
+        a = np.frombuffer(b, dtype=np.uint8, offset=o)
+        if not np.array_equal(a[counts].view("<u4").reshape(-1, 4), self._want_counts):
+            return None
+        tt = a[times].view("<u4").reshape(-1, 2)
+        if np.any(tt[:, 0] >= 2 ** 31) or np.any(tt[:, 1] >= _NS):  # negative sec, invalid nanosec
+            return None
+        t = tt[:, 0] + tt[:, 1] * 1e-9
+        if np.any(t < self._t_lo) or np.any(t > self._t_hi):
+            return None
+        lead = a[values].view("<f8").reshape(-1, 3).astype(np.float64)
+        if not np.all(np.isfinite(lead)) or np.any(lead[:, 1] < 0):
+            return None
+        return lead, stamp

@@ -243,3 +243,84 @@ def test_plan_cdr_buffer_bytes_are_the_plan_messages():
         buf.fill(bad, -1)
     with pytest.raises(ValueError, match="plan: expected states"):
         buf.fill(make_planner("brake", OcpConfig(horizon=10)).plan(PlanningProblem(x0=[0.0, 1.0, 0.0, 0.0])), 0)
+
+
+def _lead_variants():
+    """(name, message) pairs: canonical leads (accepted by the fast decoder) and every way a
+    message can leave its layout or fail the checks (left to msg_to_lead)."""
+    lead = predict_lead(40.0, 20.0, -2.0, N, TD, CFG.t_acc)
+    out = [(f"frame{n}", ma.lead_to_msg(lead, 1_234_567_891_011, TD, "f" * n)) for n in range(9)]
+    out.append(("no lead", ma.lead_to_msg(None, 42, TD)))
+    out.append(("stopped lead", ma.lead_to_msg(np.c_[np.full(N + 1, 5.0), np.zeros(N + 1), np.zeros(N + 1)], 3, TD)))
+    m = ma.lead_to_msg(lead, 5, TD)
+    m.points = m.points[:10]
+    out.append(("too few points", m))
+    out.append(("other grid", ma.lead_to_msg(predict_lead(10.0, 5.0, 0.0, 2 * N, TD / 2, 1.0), 6, TD / 2)))
+    for name, field, value in (("nan", "positions", [math.nan]), ("inf", "accelerations", [math.inf]),
+                               ("negative speed", "velocities", [-0.5]), ("effort", "effort", [0.1]),
+                               ("two values", "positions", [1.0, 2.0]), ("no velocity", "velocities", [])):
+        m = ma.lead_to_msg(lead, 7, TD)
+        setattr(m.points[11], field, value)
+        out.append((name, m))
+    m = ma.lead_to_msg(lead, 8, TD)
+    m.points[3].time_from_start = Duration(sec=0, nanosec=100)
+    out.append(("not increasing", m))
+    m = ma.lead_to_msg(lead, 8, TD)
+    m.points[30].time_from_start = Duration(sec=-1, nanosec=0)
+    out.append(("negative time", m))
+    m = ma.lead_to_msg(lead, 9, TD)
+    m.joint_names = ["snap"]
+    out.append(("joint", m))
+    m = ma.lead_to_msg(lead, 9, TD)
+    m.joint_names = ["longitudinal", "x"]
+    out.append(("two joints", m))
+    return out
+
+
+def _exact_cdr(ts, msg) -> bytes:
+    """The exact CDR of an rclpy JointTrajectory (what a raw subscription receives), via rosbags."""
+    T = ts.types
+    f = lambda v: np.array(list(v), dtype=np.float64)  # noqa: E731
+    pts = [T["trajectory_msgs/msg/JointTrajectoryPoint"](
+        positions=f(p.positions), velocities=f(p.velocities), accelerations=f(p.accelerations), effort=f(p.effort),
+        time_from_start=T["builtin_interfaces/msg/Duration"](sec=p.time_from_start.sec,
+                                                             nanosec=p.time_from_start.nanosec)) for p in msg.points]
+    head = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=msg.header.stamp.sec,
+                                                                          nanosec=msg.header.stamp.nanosec),
+                                    frame_id=msg.header.frame_id)
+    out = T["trajectory_msgs/msg/JointTrajectory"](header=head, joint_names=list(msg.joint_names), points=pts)
+    return bytes(ts.serialize_cdr(out, "trajectory_msgs/msg/JointTrajectory"))
+
+
+def test_lead_cdr_decoder_agrees_with_the_full_path():
+    """The planner's fast lead decoding: for canonical messages the same arrays and stamp as
+    deserialize + msg_to_lead; everything else is declined (None), so the full path decides."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    dec = ma.LeadCdrDecoder(N, TD)
+    accepted = set()
+    for name, msg in _lead_variants():
+        raw = serialize_message(msg)  # rclpy's bytes (padded: see ROS2_ON_PYPI.md 6) ...
+        exact = _exact_cdr(ts, msg)  # ... and the exact wire CDR
+        for data in (raw, exact):
+            fast = dec.decode(data)
+            try:
+                full = ma.msg_to_lead(deserialize_message(data, JointTrajectory), N, TD)
+            except ValueError:
+                full = None
+            if fast is None:
+                if name.startswith("frame") or name in ("no lead", "stopped lead"):
+                    pytest.fail(f"{name}: a canonical lead was declined")
+                continue
+            accepted.add(name)
+            assert full is not None, name
+            assert fast[1] == full[1], name
+            if full[0] is None:
+                assert fast[0] is None, name
+            else:
+                assert fast[0].dtype == np.float64 and np.array_equal(fast[0], full[0]), name
+    assert accepted == {f"frame{n}" for n in range(9)} | {"no lead", "stopped lead"}
+    for junk in (b"", b"\x00\x01\x00\x00", bytes(40), b"\x00\x01\x00\x00" + bytes(range(200))):
+        assert dec.decode(junk) is None

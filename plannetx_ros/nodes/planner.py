@@ -6,7 +6,9 @@ The ROS parameter ``planner`` switches the backend at runtime: validated in the 
 the post-set callback. Backends are built ahead (``preload_planners``), so a switch never stalls a
 cycle, and a cycle takes one snapshot of the active backend, so a plan is never half-switched.
 Bad input messages are rejected by ``msg_adapters`` (ValueError): logged (throttled), counted,
-reported in ``planner/status``; nothing is planned on them.
+reported in ``planner/status``; nothing is planned on them. The lead prediction (31 points) is
+received as raw CDR and read by ``msg_adapters.LeadCdrDecoder`` (~0.1 ms instead of ~0.8 ms for
+rclpy's deserialization and ``msg_to_lead``); any message it declines takes the full path.
 """
 from __future__ import annotations
 
@@ -22,6 +24,7 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
@@ -69,6 +72,7 @@ class PlannerNode(Node):
         self.runtime = self._runtime_from({})
         self.frame_id = self.get_parameter("frame_id").value
         self._msgs = ma.PlanCdrBuffer(self.cfg.horizon, self.cfg.t_d, self.frame_id)
+        self._lead_cdr = ma.LeadCdrDecoder(self.cfg.horizon, self.cfg.t_d)
         self.pool = BackendPool(self.cfg, self.runtime.planner, preload=tuple(preload) or names)
         self.inputs = InputBuffer(self.cfg, self.runtime)
         self.invalid_inputs = 0
@@ -85,7 +89,8 @@ class PlannerNode(Node):
         self.pub_plan = self.create_publisher(JointTrajectory, PLAN, qos)
         self.pub_controls = self.create_publisher(JointTrajectory, CONTROLS, qos)
         self.pub_status = self.create_publisher(DiagnosticArray, PLANNER_STATUS, qos)
-        self.create_subscription(JointTrajectory, LEAD_PREDICTION, self._on_lead, qos, callback_group=group)
+        self.create_subscription(JointTrajectory, LEAD_PREDICTION, self._on_lead, qos, callback_group=group,
+                                 raw=True)
         self.create_subscription(Float64MultiArray, SPEED_LIMIT, self._on_limit, qos, callback_group=group)
         self.create_subscription(JointTrajectory, EGO_STATE, self._on_ego, qos, callback_group=group)
         self._sync_timer = self.create_timer(max(self.runtime.sync_window_s, 1e-3), self._on_sync_timeout,
@@ -155,11 +160,18 @@ class PlannerNode(Node):
             stamp = self.get_clock().now().nanoseconds
         self._publish_event("invalid_input", self.last_invalid, stamp, level=ERROR)
 
-    def _on_lead(self, msg: JointTrajectory) -> None:
-        try:
-            lead, stamp = ma.msg_to_lead(msg, self.cfg.horizon, self.cfg.t_d)
-        except ValueError as exc:
-            return self._reject("lead_prediction", exc, msg)
+    def _on_lead(self, raw: bytes) -> None:
+        fast = self._lead_cdr.decode(raw)
+        if fast is None:  # not the canonical layout (or invalid): the full path decides and names the error
+            msg: Any = None
+            try:
+                msg = deserialize_message(raw, JointTrajectory)
+                fast = ma.msg_to_lead(msg, self.cfg.horizon, self.cfg.t_d)
+            except ValueError as exc:
+                return self._reject("lead_prediction", exc, msg)
+            except Exception as exc:  # noqa: BLE001  (undecodable bytes: never crash the node)
+                return self._reject("lead_prediction", ValueError(f"undecodable CDR ({exc})"), msg)
+        lead, stamp = fast
         self.inputs.set_lead(lead, stamp)
         self._maybe_plan_pending()
 
