@@ -103,6 +103,7 @@ _C_SOURCE = r"""
    with the outputs in blocks of CH floats kept in vector registers: no horizontal sums and no
    dependency chain through one accumulator (measured: 3.8 us per 256x256 layer vs 10 us for the
    row-by-row dot products, half the inputs zero, this machine). */
+#include <math.h>
 #include <string.h>
 #define HMAX 1024
 #define CH 64
@@ -200,6 +201,31 @@ void plx_plan(int n, int H, int nh, int nl, const double *P, const int *look, co
     }
     plx_rollout(n, H, nh, pre, wx, hw, hb, wo, bo, u_scale, A, B, sc, dmin, dmax, box, X, U);
 }
+/* What the learned planner's status reports about a plan X (n+1 rows of 4), U (n) for parameters P
+   (rows of 6), in one pass (the numpy version costs ~0.1 ms per plan here). c = [a_brake, t_brake,
+   d_min, v_min, a_min, j_min, v_max, a_max, j_max, has_lead]; out = [finite, max safety-distance
+   slack, max box violation, max speed-limit violation] over stages 1..n (the maxima may be < 0). */
+void plx_check(int n, const double *X, const double *U, const double *P, const double *c, double *out) {
+    int finite = 1;
+    double slack = -1e300, box = -1e300, limit = -1e300;
+    for (int k = 0; k < n; ++k) finite &= isfinite(U[k]) != 0;
+    for (int k = 1; k <= n; ++k) {
+        const double s = X[4 * k], v = X[4 * k + 1], a = X[4 * k + 2], j = X[4 * k + 3];
+        const double *p = P + 6 * k;
+        finite &= isfinite(s) && isfinite(v) && isfinite(a) && isfinite(j);
+        if (c[9] != 0.0) {
+            double need = (v * v - p[1] * p[1]) / (2.0 * c[0]) + v * c[1];
+            need = need > c[2] ? need : c[2];
+            const double d = need - (p[0] - s);
+            slack = d > slack ? d : slack;
+        }
+        const double e[6] = {v - c[6], a - c[7], j - c[8], c[3] - v, c[4] - a, c[5] - j};
+        for (int i = 0; i < 6; ++i) box = e[i] > box ? e[i] : box;
+        const double lim = v - (s < p[5] ? p[3] : p[4]);
+        limit = lim > limit ? lim : limit;
+    }
+    out[0] = finite; out[1] = slack; out[2] = box; out[3] = limit;
+}
 """
 # no -ffast-math: it links crtfastmath.o, which sets flush-to-zero for the whole process
 _C_FLAGS = ["-O3", "-march=native", "-fno-math-errno", "-ffp-contract=fast", "-fassociative-math", "-fno-signed-zeros",
@@ -242,6 +268,8 @@ def _native():
         vp, i, d = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
         lib.plx_rollout.restype = None
         lib.plx_rollout.argtypes = [i, i, i, vp, vp, vp, vp, vp, d, d, vp, vp, d, d, d, vp, vp, vp]
+        lib.plx_check.restype = None
+        lib.plx_check.argtypes = [i, vp, vp, vp, vp, vp]
         lib.plx_plan.restype = None
         lib.plx_plan.argtypes = [i, i, i, i, vp, vp, vp, vp, vp, vp, vp, vp, vp, d, d, vp, vp, d, d, d, vp, vp, vp, vp]
         _C_LIB = lib

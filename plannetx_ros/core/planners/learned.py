@@ -82,6 +82,12 @@ class LearnedPlanner:
                                 native=(engine == "native"))
         self._box_lo = np.array([cfg.v_min, cfg.a_min, cfg.j_min])
         self._box_hi = np.array([cfg.v_max, cfg.a_max, cfg.j_max])
+        # the status checks in C when the kernel is there (one call instead of ~20 numpy operations)
+        self._c_check = self._fast._lib if getattr(self._fast, "native", False) else None
+        self._c_cfg = np.array([cfg.a_brake, cfg.t_brake, cfg.d_min, cfg.v_min, cfg.a_min, cfg.j_min,
+                                cfg.v_max, cfg.a_max, cfg.j_max, 0.0])
+        self._c_out = np.zeros(4)
+        self._c_ptrs = (self._c_cfg.ctypes.data, self._c_out.ctypes.data)  # buffers live as long as self
 
     def reset(self) -> None:
         """Stateless: nothing to forget."""
@@ -117,21 +123,14 @@ class LearnedPlanner:
         t0 = time.perf_counter()
         x0, P = self._inputs(problem)
         X, U = self.predict(x0, P)
-        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
+        finite, slack, box, limit = self._check(X, U, P, problem.lead is not None)
+        if not finite:
             log.warning("%s: non-finite network output, braking plan", self.name)
             X, U = braking_plan(self.config, x0)
             status = PlanStatus(planner=self.name, success=False, solver_status="fallback",
                                 solve_time_s=time.perf_counter() - t0, fallback_used=True,
                                 message="safe braking plan: non-finite network output")
             return Plan(X, U, status)
-        slack = 0.0
-        v = X[1:, 1]
-        if problem.lead is not None:
-            c = self.config
-            need = np.maximum((v * v - problem.lead[1:, 1] ** 2) / (2 * c.a_brake) + v * c.t_brake, c.d_min)
-            slack = max(0.0, float(np.max(need - (problem.lead[1:, 0] - X[1:, 0]))))
-        box = max(float(np.max(X[1:, 1:] - self._box_hi)), float(np.max(self._box_lo - X[1:, 1:])))
-        limit = float(np.max(v - np.where(X[1:, 0] < P[1:, 5], P[1:, 3], P[1:, 4])))
         problems = []
         if slack > 1e-3:
             problems.append(f"plan violates the safety distance by up to {slack:.3f} m")
@@ -143,6 +142,26 @@ class LearnedPlanner:
                             solve_time_s=time.perf_counter() - t0, message="; ".join(problems) or "ok",
                             max_slack=slack, max_violation=max(0.0, box, limit))
         return Plan(X, U, status)
+
+    def _check(self, X: np.ndarray, U: np.ndarray, P: np.ndarray, has_lead: bool) -> tuple[bool, float, float, float]:
+        """(all finite, max safety-distance slack >= 0 [m], max box violation, max speed-limit
+        violation) of a plan over stages 1..N; the lead is P's columns 0-1 (the problem's lead)."""
+        if self._c_check is not None and X.flags.c_contiguous and U.flags.c_contiguous and P.flags.c_contiguous:
+            self._c_cfg[9] = 1.0 if has_lead else 0.0
+            out = self._c_out
+            self._c_check.plx_check(U.shape[0], X.ctypes.data, U.ctypes.data, P.ctypes.data, *self._c_ptrs)
+            return bool(out[0]), max(0.0, float(out[1])) if has_lead else 0.0, float(out[2]), float(out[3])
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
+            return False, 0.0, 0.0, 0.0
+        c = self.config
+        s, v = X[1:, 0], X[1:, 1]
+        slack = 0.0
+        if has_lead:
+            need = np.maximum((v * v - P[1:, 1] ** 2) / (2 * c.a_brake) + v * c.t_brake, c.d_min)
+            slack = max(0.0, float(np.max(need - (P[1:, 0] - s))))
+        box = max(float(np.max(X[1:, 1:] - self._box_hi)), float(np.max(self._box_lo - X[1:, 1:])))
+        limit = float(np.max(v - np.where(s < P[1:, 5], P[1:, 3], P[1:, 4])))
+        return True, slack, box, limit
 
 
 def _factory(backend: str):
