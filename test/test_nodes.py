@@ -104,6 +104,7 @@ def test_plans_every_ego_state_with_its_stamp_and_the_mpc_answer(planner_node):
     assert st["planner"] == "mpc" and st["backend"] == "mpc" and st["lead_input"] == "ok"
     assert st["speed_limit_input"] == "ok" and float(st["lead_age_s"]) == 0.0 and st["invalid_inputs"] == "0"
     assert float(st["solve_time_s"]) > 0 and int(st["iterations"]) > 0
+    assert node.leads_fast == 1  # the lead came in through the raw-CDR fast path
 
 
 def test_invalid_inputs_are_counted_reported_and_never_planned_on(planner_node):

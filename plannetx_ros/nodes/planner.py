@@ -73,6 +73,7 @@ class PlannerNode(Node):
         self.frame_id = self.get_parameter("frame_id").value
         self._msgs = ma.PlanCdrBuffer(self.cfg.horizon, self.cfg.t_d, self.frame_id)
         self._lead_cdr = ma.LeadCdrDecoder(self.cfg.horizon, self.cfg.t_d)
+        self.leads_fast = 0  # lead predictions read by the raw-CDR fast path (the rest: full path)
         self.pool = BackendPool(self.cfg, self.runtime.planner, preload=tuple(preload) or names)
         self.inputs = InputBuffer(self.cfg, self.runtime)
         self.invalid_inputs = 0
@@ -171,6 +172,8 @@ class PlannerNode(Node):
                 return self._reject("lead_prediction", exc, msg)
             except Exception as exc:  # noqa: BLE001  (undecodable bytes: never crash the node)
                 return self._reject("lead_prediction", ValueError(f"undecodable CDR ({exc})"), msg)
+        else:
+            self.leads_fast += 1
         lead, stamp = fast
         self.inputs.set_lead(lead, stamp)
         self._maybe_plan_pending()
