@@ -98,8 +98,13 @@ def test_latency_floor_relay_answers_each_ego_state_with_its_stamp(domain_id, ro
         assert client.spin_until(lambda: pub.get_subscription_count() > 0, timeout=60.0), "relay did not subscribe"
         stamps = [1_000_000_000 + 20_000_000 * i for i in range(5)]
         for st in stamps:
-            pub.publish(ma.state_to_msg(np.array([0.0, 10.0, 0.0, 0.0]), st))
-            assert client.spin_until(lambda: st in plans and st in status, timeout=20.0), f"no answer to stamp {st}"
+            # resent until answered: the relay may subscribe before its publishers have matched the
+            # tester's subscriptions (discovery runs both ways; seen under load), and a reply then is lost
+            for _attempt in range(20):
+                pub.publish(ma.state_to_msg(np.array([0.0, 10.0, 0.0, 0.0]), st))
+                if client.spin_until(lambda: st in plans and st in status, timeout=1.0):
+                    break
+            assert st in plans and st in status, f"no answer to stamp {st}"
         assert all(len(plans[st].points) == 31 for st in stamps)
         assert all(status[st]["event"] == "plan" and float(status[st]["solve_time_s"]) == 0.0 for st in stamps)
     finally:
