@@ -1,6 +1,8 @@
 # PlanNetX with the box projection (models.PlanNetX.project: every control clamped so the next
-# state keeps v, a, j in the OCP's boxes; the jerk box then always holds). One short epoch at a
+# state keeps a, j in the OCP's boxes; the jerk box then always holds). One short epoch at a
 # small learning rate from params/train_plannetx_ft7.yaml's result, trained with the projection on.
+# Run 2026-12-15 10:07 with the projection of that time (which also clamped v >= 0): test trajectory
+# MSE 0.0159 vs 0.0136 without, so not shipped; the speed clamp was then removed (see README).
 train:
   init_from: runs/plannetx_500k_ft7/best.pt
   model: plannetx

@@ -113,7 +113,7 @@ def test_project_control_keeps_the_boxes(rng):
     from plannetx_ros.core.dynamics import box_limits, project_control, step
 
     c = CFG
-    lo, hi = box_limits(c.v_min, c.v_max, c.a_min, c.a_max, c.j_min, c.j_max)
+    lo, hi = box_limits(c.a_min, c.a_max, c.j_min, c.j_max)
     hits = 0
     for _ in range(400):
         x = np.array([0.0, rng.uniform(0, 36), rng.uniform(-5, 3), rng.uniform(-4, 4)])
@@ -123,14 +123,14 @@ def test_project_control_keeps_the_boxes(rng):
         assert c.j_min - 1e-9 <= y[3] <= c.j_max + 1e-9  # the jerk box always holds
         assert c.a_min - 1e-9 <= y[2] <= c.a_max + 1e-9  # reachable from inside the boxes (symmetric jerk box)
         free = step(x, u_raw, c.t_d)
-        if np.all((free[1:] >= lo - 1e-12) & (free[1:] <= hi + 1e-12)):
+        if np.all((free[2:] >= lo - 1e-12) & (free[2:] <= hi + 1e-12)):
             assert u == u_raw  # nothing to project: unchanged
         else:
             hits += 1
     assert hits > 50  # the draw exercised the clamps
 
 
-@pytest.mark.parametrize("bias", [2.0, -2.0])  # into the upper (a, j) and the lower (v = 0) bounds
+@pytest.mark.parametrize("bias", [2.0, -2.0])  # into the upper and the lower a, j bounds
 @pytest.mark.parametrize("cls", [PlanNetX, PlanNetXEnc])
 def test_projected_rollout_renderings_agree(cls, bias, tiny):
     """torch == fused numpy == C kernel == core project_control with the projection on, driven
@@ -158,8 +158,8 @@ def test_projected_rollout_renderings_agree(cls, bias, tiny):
     m.float()
     f64 = fast_model(m, np.float64)
     f32, nat = fast_model(m, np.float32), fast_model(m, np.float32, native=True)
-    lo_av, hi_av = np.r_[-np.inf, lo[1:]], np.r_[np.inf, hi[1:]]
-    v_mattered = 0
+    lo_j, hi_j = np.r_[-np.inf, lo[1]], np.r_[np.inf, hi[1]]
+    a_mattered = 0
     for i in range(8):
         u0 = project_control(float(U_raw[i, 0]), tiny.x0[i], CFG.t_d, lo, hi)
         assert float(U[i, 0]) == pytest.approx(u0, rel=1e-4, abs=1e-3)
@@ -170,7 +170,7 @@ def test_projected_rollout_renderings_agree(cls, bias, tiny):
             u_raw = f64._control(pre[k], *xk, float(tiny.P[i, 0, 5]))
             want = project_control(u_raw, xk, CFG.t_d, lo, hi)
             assert float(U64[i, k]) == pytest.approx(want, rel=1e-9, abs=1e-9)
-            v_mattered += abs(want - project_control(u_raw, xk, CFG.t_d, lo_av, hi_av)) > 1e-6
+            a_mattered += abs(want - project_control(u_raw, xk, CFG.t_d, lo_j, hi_j)) > 1e-6
         Xf, Uf = f64.plan(tiny.x0[i], tiny.P[i])
         np.testing.assert_allclose(Uf, U64[i].numpy(), rtol=1e-8, atol=1e-8)
         np.testing.assert_allclose(Xf, X64[i].numpy(), rtol=1e-8, atol=1e-8)
@@ -181,7 +181,7 @@ def test_projected_rollout_renderings_agree(cls, bias, tiny):
             np.testing.assert_allclose(Un, Ur, rtol=1e-4, atol=2e-3)
             np.testing.assert_allclose(Xn, Xr, rtol=1e-4, atol=2e-3)
             assert nat.first_control(tiny.x0[i], tiny.P[i]) == pytest.approx(Ur[0], rel=1e-4, abs=2e-3)
-    assert v_mattered > 0 or bias > 0  # braking: the speed bound changed some controls
+    assert a_mattered > 0  # the acceleration bound changed some controls (not only the jerk bound)
 
 
 def test_train_config_project_field():

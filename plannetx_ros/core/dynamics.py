@@ -56,25 +56,27 @@ def rollout(x0: np.ndarray, controls: np.ndarray, t_d: float) -> np.ndarray:
     return states
 
 
-def box_limits(v_min: float, v_max: float, a_min: float, a_max: float, j_min: float,
-               j_max: float) -> tuple[np.ndarray, np.ndarray]:
-    """Lower and upper bounds (3,) of the next state's [v, a, j] used by :func:`project_control`."""
-    return np.array([v_min, a_min, j_min], dtype=np.float64), np.array([v_max, a_max, j_max], dtype=np.float64)
+def box_limits(a_min: float, a_max: float, j_min: float, j_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper bounds (2,) of the next state's [a, j] used by :func:`project_control`."""
+    return np.array([a_min, j_min], dtype=np.float64), np.array([a_max, j_max], dtype=np.float64)
 
 
 def project_control(u: float, x: np.ndarray, t_d: float, lo: np.ndarray, hi: np.ndarray) -> float:
-    """The control u [m/s^4] clamped so that the next state keeps v, a, j in [lo, hi] (each (3,)).
+    """The control u [m/s^4] clamped so that the next state keeps a, j in [lo, hi] (each (2,)).
 
     The next state is A_d x + B_d u with B_d > 0 in every row, so each bound is an interval of u;
-    they are applied in the order v, a, j: the jerk box (reachable from any state inside it) always
-    holds afterwards, the acceleration and speed boxes whenever the jerk box allows them.
-    The learned planners use this to keep their plans inside the OCP's hard boxes (torch and C
-    renderings in ``learning.models`` and ``learning.compress``, tested to agree).
+    the acceleration clamp comes first, the jerk clamp last, so the jerk box (reachable from any
+    state inside it) always holds afterwards and the acceleration box whenever the jerk box allows
+    it (always from inside both boxes when the jerk box is symmetric). No speed clamp: through the
+    triple integrator a one-step speed bound is extremely high-gain (B_d[1] = t_d^3 / 6) and was
+    measured to make plans much worse (test trajectory MSE 0.0147 -> 0.069), while a and j help
+    slightly (0.0147 -> 0.0146). The learned planners use this to keep their plans inside the OCP's
+    hard a, j boxes (torch and C renderings in ``learning.models`` and ``learning.compress``).
     """
     a_d, b_d = discrete_matrices(t_d)
     free = a_d @ np.asarray(x, dtype=np.float64)
-    for r in (1, 2, 3):
-        low, high = (lo[r - 1] - free[r]) / b_d[r], (hi[r - 1] - free[r]) / b_d[r]
+    for r in (2, 3):
+        low, high = (lo[r - 2] - free[r]) / b_d[r], (hi[r - 2] - free[r]) / b_d[r]
         u = low if u < low else (high if u > high else u)
     return float(u)
 

@@ -163,9 +163,9 @@ void plx_rollout(int n, int H, int nh, const float *pre, const float *wx, const 
         double y[4];
         for (int r = 0; r < 4; ++r)
             y[r] = A[4 * r] * x[0] + A[4 * r + 1] * x[1] + A[4 * r + 2] * x[2] + A[4 * r + 3] * x[3];
-        if (box)  /* dynamics.project_control: next v, a, j into [lo, hi] = box[0..2], box[3..5]; j last */
-            for (int r = 1; r < 4; ++r) {
-                const double low = (box[r - 1] - y[r]) / B[r], high = (box[r + 2] - y[r]) / B[r];
+        if (box)  /* dynamics.project_control: next a, j into [lo, hi] = box[0..1], box[2..3]; j last */
+            for (int r = 2; r < 4; ++r) {
+                const double low = (box[r - 2] - y[r]) / B[r], high = (box[r] - y[r]) / B[r];
                 u = u < low ? low : (u > high ? high : u);
             }
         for (int r = 0; r < 4; ++r) y[r] += B[r] * u;
@@ -331,7 +331,7 @@ class FastPlanNetX:
         a_d, b_d = discrete_matrices(self.t_d)
         self._a = [[float(a_d[i, j]) for j in range(4)] for i in range(4)]
         self._b = [float(v) for v in b_d]
-        # box projection of each control (models.PlanNetX.project): bounds of the next v, a, j
+        # box projection of each control (models.PlanNetX.project): bounds of the next a, j
         self.project = bool(getattr(model, "project", False))
         self._box = np.concatenate(model.box) if self.project else None
         self.width = int(self.c1.size)
@@ -436,8 +436,7 @@ class FastPlanNetX:
             s, v, a, j = (a00 * s + a01 * v + a02 * a + a03 * j, a11 * v + a12 * a + a13 * j, a22 * a + a23 * j,
                           a33 * j)
             if box is not None:  # dynamics.project_control, with the free response already computed
-                for low, high in (((box[0] - v) / b1, (box[3] - v) / b1), ((box[1] - a) / b2, (box[4] - a) / b2),
-                                  ((box[2] - j) / b3, (box[5] - j) / b3)):
+                for low, high in (((box[0] - a) / b2, (box[2] - a) / b2), ((box[1] - j) / b3, (box[3] - j) / b3)):
                     u = low if u < low else (high if u > high else u)
             s, v, a, j = s + b0 * u, v + b1 * u, a + b2 * u, j + b3 * u
             xs.append((s, v, a, j))
@@ -454,7 +453,7 @@ class FastPlanNetX:
             return float(self._rollout_c(pre, x0, P, 1)[1][0])
         u = self._control(pre[0], float(x0[0]), float(x0[1]), float(x0[2]), float(x0[3]), float(P[0, 5]))
         if self._box is not None:
-            u = project_control(u, x0, self.t_d, self._box[:3], self._box[3:])
+            u = project_control(u, x0, self.t_d, self._box[:2], self._box[2:])
         return u
 
 

@@ -56,7 +56,7 @@ class _Base(nn.Module):
         self.register_buffer("feat_scale", torch.tensor(norm.scale, dtype=torch.float32))
         self.register_buffer("feat_offset", torch.tensor(norm.offset, dtype=torch.float32))
         self.u_scale = float(control_scale(cfg))
-        self.box = box_limits(cfg.v_min, cfg.v_max, cfg.a_min, cfg.a_max, cfg.j_min, cfg.j_max)
+        self.box = box_limits(cfg.a_min, cfg.a_max, cfg.j_min, cfg.j_max)
 
     def dyn(self, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
         """A_d^T (4, 4) and B_d (4,) of the core dynamics in ``dtype`` (cached; not parameters, so a
@@ -82,7 +82,7 @@ class PlanNetX(_Base):
     parameters [s_lead_{k+m} - s_k, v_lead_{k+m}] (index clamped to N) are appended to the stage
     features, so the policy can see a cut-in coming. They cost nothing per step at inference:
     they are parameter-only except for the -s_k shift (see ``compress.FastPlanNetX``).
-    ``project``: clamp each control so the next state stays in the OCP's v, a, j boxes
+    ``project``: clamp each control so the next state stays in the OCP's a and j boxes
     (:func:`plannetx_ros.core.dynamics.project_control`; the jerk box then always holds, as in the
     MPC, where it is hard). Off in checkpoints from before the option.
     """
@@ -136,10 +136,10 @@ class PlanNetX(_Base):
 
     def project_control(self, u: torch.Tensor, free: torch.Tensor, b_d: torch.Tensor) -> torch.Tensor:
         """Torch rendering of ``dynamics.project_control``: u (B,) given the free response
-        free = A_d x (B, 4); the clamps in the order v, a, j (the last one wins)."""
+        free = A_d x (B, 4); the clamps in the order a, j (the last one wins)."""
         lo, hi = self.box
-        for r in (1, 2, 3):
-            u = torch.clamp(u, (lo[r - 1] - free[:, r]) / b_d[r], (hi[r - 1] - free[:, r]) / b_d[r])
+        for r in (2, 3):
+            u = torch.clamp(u, (lo[r - 2] - free[:, r]) / b_d[r], (hi[r - 2] - free[:, r]) / b_d[r])
         return u
 
 

@@ -49,7 +49,7 @@ class TrainConfig:
     init_from: checkpoint whose weights initialise the model (fine-tuning; same class and arguments,
     except ``project``, which changes no weight; a PlanNetX checkpoint may also start a PlanNetXEnc
     of the same width, depth and look-ahead: see ``init_enc_from_policy``);
-    project: clamp the learned controls to the OCP's v, a, j boxes in the roll-out (PlanNetX models;
+    project: clamp the learned controls to the OCP's a, j boxes in the roll-out (PlanNetX models;
     see ``models.PlanNetX``).
     """
 

@@ -15,7 +15,7 @@ possible far outside the training distribution) gives the safe braking plan with
 [m] of the plan against the given lead prediction, ``status.max_violation`` the largest violation
 of the v, a, j boxes and of the speed limit (the MPC's hard rows) [SI units], and the message says
 which. Checkpoints trained with ``project`` clamp every control so that the jerk box always holds
-(and the v, a boxes whenever the jerk box allows: see ``dynamics.project_control``).
+(and the acceleration box whenever the jerk box allows: see ``dynamics.project_control``).
 """
 from __future__ import annotations
 
