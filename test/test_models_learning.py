@@ -208,3 +208,40 @@ def test_enc_initialised_from_a_policy_plans_exactly_like_it(tiny):
     np.testing.assert_allclose(Ub.numpy(), Ua.numpy(), rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match="lookahead"):
         init_enc_from_policy(PlanNetXEnc(CFG, 32, 2, lookahead=(2,)), src, "test")
+
+
+def test_ema_checkpoint_is_the_average_of_the_raw_weights_and_resumes(tmp_path, tiny):
+    from plannetx_ros.core.learning.checkpoint import load_checkpoint
+    from plannetx_ros.core.learning.train import train
+
+    with pytest.raises(ValueError, match="TrainConfig.ema"):
+        TrainConfig(ema=1.0)
+    with pytest.raises(ValueError, match="TrainConfig.ema"):
+        TrainConfig(ema=True)
+    d = 0.75
+    base = dict(model="plannetx", width=16, depth=1, lr=1e-2, batch_size=len(tiny.x0), seed=3, ema=d)
+    # one epoch = one optimiser step: the average is d * w0 + (1 - d) * w1
+    train(TrainConfig(**base, epochs=1, out=str(tmp_path / "one")), CFG, tiny, tiny)
+    torch.manual_seed(3)
+    w0 = build_for(TrainConfig(**base), CFG).state_dict()
+    w1 = torch.load(tmp_path / "one" / "last.pt", weights_only=False)["model"]
+    best = load_checkpoint(tmp_path / "one" / "best.pt", CFG)[0].state_dict()
+    params = [k for k, _ in build_for(TrainConfig(**base), CFG).named_parameters()]
+    assert params and set(params) < set(w0)
+    for k in w0:
+        if k in params:
+            assert not torch.allclose(w0[k], w1[k]), k  # the step moved every weight
+        torch.testing.assert_close(best[k], d * w0[k] + (1 - d) * w1[k], rtol=0, atol=1e-6)
+    import json
+
+    rec = json.loads((tmp_path / "one" / "metrics.jsonl").read_text().splitlines()[0])
+    assert rec["val_traj_mse_raw"] != rec["val_traj_mse"]
+    # stopped after epoch 1 and resumed == trained straight through
+    train(TrainConfig(**base, epochs=3, out=str(tmp_path / "straight")), CFG, tiny, tiny)
+    train(TrainConfig(**base, epochs=3, out=str(tmp_path / "split"), time_budget_s=1e-9), CFG, tiny, tiny)
+    train(TrainConfig(**base, epochs=3, out=str(tmp_path / "split")), CFG, tiny, tiny)
+    a = torch.load(tmp_path / "straight" / "last.pt", weights_only=False)
+    b = torch.load(tmp_path / "split" / "last.pt", weights_only=False)
+    assert a["epoch"] == b["epoch"] == 3
+    for k in a["ema"]:
+        torch.testing.assert_close(a["ema"][k], b["ema"][k], rtol=0, atol=0)

@@ -14,6 +14,7 @@ Losses (B = batch, N = horizon, gamma = 0.98, W = I, SI units):
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import logging
@@ -50,7 +51,10 @@ class TrainConfig:
     except ``project``, which changes no weight; a PlanNetX checkpoint may also start a PlanNetXEnc
     of the same width, depth and look-ahead: see ``init_enc_from_policy``);
     project: clamp the learned controls to the OCP's a, j boxes in the roll-out (PlanNetX models;
-    see ``models.PlanNetX``).
+    see ``models.PlanNetX``);
+    ema: decay per optimiser step of an exponential moving average of the weights (0 = off). When on,
+    validation, the best checkpoint and the test metrics use the averaged weights (the raw weights'
+    validation trajectory MSE is logged beside them as ``val_traj_mse_raw``).
     """
 
     model: str = "plannetx"
@@ -76,6 +80,7 @@ class TrainConfig:
     time_budget_s: float = 0.0
     init_from: str = ""
     project: bool = False
+    ema: float = 0.0
 
     def __post_init__(self) -> None:
         if self.model not in BACKENDS:
@@ -105,6 +110,8 @@ class TrainConfig:
             raise ValueError("TrainConfig.project applies to plannetx, plannetx_enc, plannetx_lu, not bc")
         if self.time_budget_s < 0:
             raise ValueError(f"TrainConfig.time_budget_s must be >= 0, got {self.time_budget_s}")
+        if isinstance(self.ema, bool) or not isinstance(self.ema, (int, float)) or not 0 <= self.ema < 1:
+            raise ValueError(f"TrainConfig.ema must be a decay in [0, 1) (0 = off), got {self.ema!r}")
 
     @classmethod
     def from_yaml(cls, path: str | Path, **overrides: Any) -> "TrainConfig":
@@ -226,6 +233,8 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
                                  f"{_model_args_of(model)}")
             model.load_state_dict(init.state_dict())
     opt = torch.optim.Adam(model.parameters(), lr=tcfg.lr)
+    # the averaged copy starts at the initial (or init_from) weights
+    ema_model = copy.deepcopy(model).requires_grad_(False).eval() if tcfg.ema else None
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=tcfg.epochs, eta_min=tcfg.lr * tcfg.lr_final_factor)
     gen = torch.Generator().manual_seed(tcfg.seed)
     start_epoch, best, best_epoch = 0, math.inf, -1
@@ -240,6 +249,8 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
             raise ValueError(f"{out}: existing run has another training config or OcpConfig (only "
                              "time_budget_s may change on resume); use a new --out folder for a different run")
         model.load_state_dict(state["model"])
+        if ema_model is not None:
+            ema_model.load_state_dict(state["ema"])
         opt.load_state_dict(state["opt"])
         sched.load_state_dict(state["sched"])
         gen.set_state(state["gen"])
@@ -271,22 +282,29 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
+            if ema_model is not None:
+                with torch.no_grad():
+                    for pe, pm in zip(ema_model.parameters(), model.parameters()):
+                        pe.lerp_(pm, 1.0 - tcfg.ema)
             tot += float(loss.detach()) * len(idx)
             cnt += len(idx)
         sched.step()
         model.eval()
+        evald = model if ema_model is None else ema_model
         with torch.inference_mode():
-            val_loss = float(sum(loss_fn(tcfg.model, model, vx0[i:i + 2048], vP[i:i + 2048], vX[i:i + 2048],
+            val_loss = float(sum(loss_fn(tcfg.model, evald, vx0[i:i + 2048], vP[i:i + 2048], vX[i:i + 2048],
                                          vU[i:i + 2048], tcfg.gamma) * len(vx0[i:i + 2048])
                                  for i in range(0, len(vx0), 2048)) / len(vx0))
-        vm = evaluate_model(model, val_data)
+        vm = evaluate_model(evald, val_data)
         wall = wall_before + time.perf_counter() - t_start
         rec = {"epoch": epoch + 1, "train_loss": tot / cnt, "val_loss": val_loss, "lr": opt.param_groups[0]["lr"],
                "val_traj_mse": vm["traj_mse"], "val_policy_mse": vm["policy_mse"], "wall_s": wall}
+        if ema_model is not None:
+            rec["val_traj_mse_raw"] = evaluate_model(model, val_data)["traj_mse"]
         improved = val_loss < best
         if improved:
             best, best_epoch = val_loss, epoch + 1
-            payload = make_payload(model, tcfg.model, cfg, dataset=identity, train_config=dataclasses.asdict(tcfg),
+            payload = make_payload(evald, tcfg.model, cfg, dataset=identity, train_config=dataclasses.asdict(tcfg),
                                    metrics={"val": vm, "val_loss": val_loss, "epoch": epoch + 1,
                                             "train_wall_s": wall, "n_train": n})
             save_checkpoint(out / "best.pt", payload)
@@ -295,6 +313,7 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
             fh.write(json.dumps(rec) + "\n")
         tmp = out / "last.pt.tmp"
         torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
+                    "ema": ema_model.state_dict() if ema_model is not None else None,
                     "gen": gen.get_state(), "torch_rng": torch.get_rng_state(), "epoch": epoch + 1, "best": best,
                     "best_epoch": best_epoch, "train_config": dataclasses.asdict(tcfg),
                     "ocp_config_hash": cfg.config_hash()}, tmp)
