@@ -85,7 +85,7 @@ def test_model_argument_validation():
         TrainConfig(model="plannetx_enc", emb=30, heads=4)
 
 
-@pytest.mark.parametrize("width", [48, 80, 128])  # the kernel's blocks of 64 outputs, a remainder, both
+@pytest.mark.parametrize("width", [48, 80, 128, 200])  # scalars only; a 64-block + rest; two blocks; three + rest
 def test_native_kernel_equals_numpy(tiny, width):
     torch.manual_seed(3)
     m = PlanNetX(CFG, width, 3, lookahead=(1, 7)).eval()

@@ -109,9 +109,30 @@ _C_SOURCE = r"""
 #define CH 64
 typedef float v8 __attribute__((vector_size(32)));                 /* GCC/Clang vector extension */
 typedef float v8u __attribute__((vector_size(32), aligned(4), may_alias));  /* unaligned view of floats */
+#if defined(__AVX512F__) && defined(__AVX512VL__)
+#include <immintrin.h>
+#endif
+/* Indices of the nonzero entries of h (a ReLU output: exactly +0.f or positive), into nz (room for
+   H + 8); 8 at a time by a mask compress where the CPU has AVX-512VL (the scalar loop's compare and
+   conditional increment per entry took ~17 % of the roll-out, perf annotate). */
+static int nonzeros(int H, const float *h, int *nz) {
+    int m = 0, j = 0;
+#if defined(__AVX512F__) && defined(__AVX512VL__)
+    __m256i idx = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    const __m256i eight = _mm256_set1_epi32(8), ones = _mm256_set1_epi32(-1);
+    for (; j + 8 <= H; j += 8) {
+        const __mmask8 k = _mm256_test_epi32_mask(_mm256_loadu_si256((const __m256i *)(h + j)), ones);
+        _mm256_storeu_si256((__m256i *)(nz + m), _mm256_maskz_compress_epi32(k, idx));
+        m += __builtin_popcount(k);
+        idx = _mm256_add_epi32(idx, eight);
+    }
+#endif
+    for (; j < H; ++j) { nz[m] = j; m += h[j] != 0.f; }
+    return m;
+}
 static void hidden_layer(int H, const float *Wt, const float *b, const float *h, float *g) {
-    int nz[HMAX], m = 0;
-    for (int j = 0; j < H; ++j) { nz[m] = j; m += h[j] != 0.f; }
+    int nz[HMAX + 8];
+    const int m = nonzeros(H, h, nz);
     int i0 = 0;
     for (; i0 + CH <= H; i0 += CH) {
         /* 64 outputs in 8 vector accumulators (registers) over the nonzero inputs */
@@ -193,10 +214,22 @@ void plx_plan(int n, int H, int nh, int nl, const double *P, const int *look, co
             f[7 + 2 * m] = (float)q[1];
         }
         float *o = pre + (long)k * H;
-        for (int i = 0; i < H; ++i) o[i] = c1[i];
-        for (int c = 0; c < nf; ++c) {
-            const float fc = f[c], *w = wp + (long)c * H;
-            for (int i = 0; i < H; ++i) o[i] += fc * w[i];
+        int i0 = 0;
+        for (; i0 + CH <= H; i0 += CH) {  /* 64 outputs in registers over all features (as hidden_layer) */
+            v8 a[8];
+            for (int t = 0; t < 8; ++t) a[t] = *(const v8u *)(c1 + i0 + 8 * t);
+            for (int c = 0; c < nf; ++c) {
+                const float fc = f[c];
+                const v8 fv = {fc, fc, fc, fc, fc, fc, fc, fc};
+                const float *w = wp + (long)c * H + i0;
+                for (int t = 0; t < 8; ++t) a[t] += fv * *(const v8u *)(w + 8 * t);
+            }
+            for (int t = 0; t < 8; ++t) *(v8u *)(o + i0 + 8 * t) = a[t];
+        }
+        for (int i = i0; i < H; ++i) {
+            float acc = c1[i];
+            for (int c = 0; c < nf; ++c) acc += f[c] * wp[(long)c * H + i];
+            o[i] = acc;
         }
     }
     plx_rollout(n, H, nh, pre, wx, hw, hb, wo, bo, u_scale, A, B, sc, dmin, dmax, box, X, U);
