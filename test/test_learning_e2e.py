@@ -112,9 +112,13 @@ def test_shipped_backend_safe_on_odd_inputs(backend):
     odd = [PlanningProblem(x0=[0.0, 0.0, 0.0, 0.0]),
            PlanningProblem(x0=[1e4, 36.0, -5.0, 4.0], lead=np.tile([1e4 + 3.0, 0.0, 0.0], (CFG.horizon + 1, 1))),
            PlanningProblem(x0=[-50.0, 60.0, 9.0, -9.0], speed_limit=(10.0, 40.0, -20.0))]
+    kept = []
     for p in odd:
         plan = planner.plan(p)
         assert plan.states.shape == (CFG.horizon + 1, 4) and np.all(np.isfinite(plan.states))
+        assert plan.states.dtype == plan.controls.dtype == np.float64
+        assert not (plan.states.flags.writeable or plan.controls.flags.writeable)
+        kept.append((plan, plan.states.copy(), plan.controls.copy()))
         np.testing.assert_allclose(plan.states[0], p.x0)
         # the status tells the truth about the boxes and the speed limit
         X, c = plan.states, CFG
@@ -126,6 +130,9 @@ def test_shipped_backend_safe_on_odd_inputs(backend):
         assert plan.status.max_violation == pytest.approx(max(box, limit), abs=1e-9)
         assert ("speed limit" in plan.status.message) == (limit > 1e-3)
         assert ("boxes" in plan.status.message) == (box > 1e-6)
+    for plan, states, controls in kept:  # later plans do not write into earlier ones (no shared buffers)
+        np.testing.assert_array_equal(plan.states, states)
+        np.testing.assert_array_equal(plan.controls, controls)
     with pytest.raises(ValueError, match="lead"):
         planner.plan(PlanningProblem(x0=[0, 10, 0, 0], lead=np.zeros((5, 3))))
     with pytest.raises(ValueError, match="problem"):

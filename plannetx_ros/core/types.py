@@ -192,6 +192,19 @@ class Plan:
         object.__setattr__(self, "states", states)
         object.__setattr__(self, "controls", controls)
 
+    @classmethod
+    def _checked(cls, states: np.ndarray, controls: np.ndarray, status: PlanStatus) -> "Plan":
+        """A Plan from arrays its producer has already verified: float64 (N+1, 4) and (N,), finite,
+        not shared (they are made read-only here). The learned planners check all of that in one C
+        call; repeating it in ``__post_init__`` cost ~30 us per plan on this machine."""
+        plan = object.__new__(cls)
+        states.setflags(write=False)
+        controls.setflags(write=False)
+        object.__setattr__(plan, "states", states)
+        object.__setattr__(plan, "controls", controls)
+        object.__setattr__(plan, "status", status)
+        return plan
+
     @property
     def horizon(self) -> int:
         return int(self.controls.shape[0])
