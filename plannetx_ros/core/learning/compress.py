@@ -234,6 +234,19 @@ void plx_plan(int n, int H, int nh, int nl, const double *P, const int *look, co
     }
     plx_rollout(n, H, nh, pre, wx, hw, hb, wo, bo, u_scale, A, B, sc, dmin, dmax, box, X, U);
 }
+/* plx_plan with everything but the stage count, P and s_change prepared once in a struct: a
+   ctypes call converts each argument in Python, and 24 of them were a visible part of the
+   policy time (first control only). Field order = compress._PlanCtx. */
+typedef struct {
+    int H, nh, nl;
+    const int *look; const double *t; const float *wp, *c1, *wx, *hw, *hb, *wo;
+    double bo, u_scale; const double *A, *B; double dmin, dmax; const double *box;
+    double *X, *U; float *pre;
+} plx_ctx;
+void plx_plan_ctx(const plx_ctx *c, int n, const double *P, double sc) {
+    plx_plan(n, c->H, c->nh, c->nl, P, c->look, c->t, c->wp, c->c1, c->wx, c->hw, c->hb, c->wo, c->bo,
+             c->u_scale, c->A, c->B, sc, c->dmin, c->dmax, c->box, c->X, c->U, c->pre);
+}
 /* What the learned planner's status reports about a plan X (n+1 rows of 4), U (n) for parameters P
    (rows of 6), in one pass (the numpy version costs ~0.1 ms per plan here). c = [a_brake, t_brake,
    d_min, v_min, a_min, j_min, v_max, a_max, j_max, has_lead]; out = [finite, max safety-distance
@@ -305,11 +318,26 @@ def _native():
         lib.plx_check.argtypes = [i, vp, vp, vp, vp, vp]
         lib.plx_plan.restype = None
         lib.plx_plan.argtypes = [i, i, i, i, vp, vp, vp, vp, vp, vp, vp, vp, vp, d, d, vp, vp, d, d, d, vp, vp, vp, vp]
+        lib.plx_plan_ctx.restype = None
+        lib.plx_plan_ctx.argtypes = [vp, i, vp, d]
         _C_LIB = lib
     except OSError as exc:
         log.warning("fused C roll-out unavailable (%s); using the numpy roll-out", exc)
         _C_LIB = False
     return _C_LIB or None
+
+
+def _plan_ctx_type():
+    import ctypes
+
+    vp, i, d = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
+    names = [("H", i), ("nh", i), ("nl", i), ("look", vp), ("t", vp), ("wp", vp), ("c1", vp), ("wx", vp),
+             ("hw", vp), ("hb", vp), ("wo", vp), ("bo", d), ("u_scale", d), ("A", vp), ("B", vp), ("dmin", d),
+             ("dmax", d), ("box", vp), ("X", vp), ("U", vp), ("pre", vp)]
+    return type("_PlanCtx", (ctypes.Structure,), {"_fields_": names})
+
+
+_PlanCtx = _plan_ctx_type()  # the C plx_ctx; the arrays it points to are kept alive by the FastPlanNetX
 
 
 class FastPlanNetX:
@@ -385,7 +413,6 @@ class FastPlanNetX:
             self._c_static = (ptr(self._c_wx), ptr(self._c_hw), ptr(self._c_hb), ptr(self._c_wo))
             self._c_dyn = (ptr(self._c_a), ptr(self._c_b))
             self._c_box = None if self._box is None else np.ascontiguousarray(self._box, dtype=np.float64)
-            c_box = None if self._c_box is None else ptr(self._c_box)
             # one-call path (no encoder): parameter features, first layer and roll-out in C, with
             # every pointer but P's prepared here (per-call Python work is what the policy time is made of)
             self._one_call = self.encoder is None and len(self.lookahead) <= 64
@@ -397,10 +424,14 @@ class FastPlanNetX:
                 self._c_X = np.empty((self.n + 1, 4))
                 self._c_U = np.empty(self.n)
                 self._c_pre = np.empty((self.n, self.width), dtype=np.float32)
-                self._c_head = (len(self.hidden), len(self.lookahead))
-                self._c_mid = (ptr(self._c_look), ptr(self._c_t), ptr(self._c_wp), ptr(self._c_c1), *self._c_static,
-                               self.b_out, self.u_scale, *self._c_dyn)
-                self._c_tail = (D_CHANGE_MIN, D_CHANGE_MAX, c_box, ptr(self._c_X), ptr(self._c_U), ptr(self._c_pre))
+                data = lambda a: a.ctypes.data  # noqa: E731
+                self._c_ctx = _PlanCtx(self.width, len(self.hidden), len(self.lookahead), data(self._c_look),
+                                       data(self._c_t), data(self._c_wp), data(self._c_c1), data(self._c_wx),
+                                       data(self._c_hw), data(self._c_hb), data(self._c_wo), self.b_out, self.u_scale,
+                                       data(self._c_a), data(self._c_b), D_CHANGE_MIN, D_CHANGE_MAX,
+                                       None if self._c_box is None else data(self._c_box), data(self._c_X),
+                                       data(self._c_U), data(self._c_pre))
+                self._c_ctx_ptr = ctypes.addressof(self._c_ctx)
         self.native = self._lib is not None
 
     def _param_features(self, P: np.ndarray, stages: int) -> np.ndarray:
@@ -434,8 +465,7 @@ class FastPlanNetX:
         if P.shape != (self.n + 1, 6):
             raise ValueError(f"P must have shape ({self.n + 1}, 6), got {P.shape}")
         self._c_X[0] = x0
-        self._lib.plx_plan(stages, self.width, *self._c_head, P.ctypes.data, *self._c_mid, float(P[0, 5]),
-                           *self._c_tail)
+        self._lib.plx_plan_ctx(self._c_ctx_ptr, stages, P.ctypes.data, float(P[0, 5]))
 
     def _rollout_c(self, pre: np.ndarray, x0: np.ndarray, P: np.ndarray, stages: int) -> tuple[np.ndarray, np.ndarray]:
         """The C roll-out of ``stages`` steps from first-layer pre-activations computed in numpy (encoder models)."""
