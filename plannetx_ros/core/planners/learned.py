@@ -123,8 +123,6 @@ class LearnedPlanner:
         t0 = time.perf_counter()
         x0, P = self._inputs(problem)
         X, U = self.predict(x0, P)
-        n = self.config.horizon
-        checked = X.shape == (n + 1, 4) and U.shape == (n,) and X.dtype == U.dtype == np.float64
         finite, slack, box, limit = self._check(X, U, P, problem.lead is not None)
         if not finite:
             log.warning("%s: non-finite network output, braking plan", self.name)
@@ -143,8 +141,9 @@ class LearnedPlanner:
         status = PlanStatus(planner=self.name, success=True, solver_status="network",
                             solve_time_s=time.perf_counter() - t0, message="; ".join(problems) or "ok",
                             max_slack=slack, max_violation=max(0.0, box, limit))
-        if checked:  # shapes and dtype above, finiteness (X[0] = x0 validated) in _check: no second pass
-            return Plan._checked(X, U, status)
+        n = self.config.horizon
+        if X.shape == (n + 1, 4) and U.shape == (n,) and X.dtype == U.dtype == np.float64:
+            return Plan._checked(X, U, status)  # finiteness checked above (X[0] = x0 is validated)
         return Plan(X, U, status)
 
     def _check(self, X: np.ndarray, U: np.ndarray, P: np.ndarray, has_lead: bool) -> tuple[bool, float, float, float]:
