@@ -128,12 +128,11 @@ class LeadCdrDecoder:
     uses ``msg_to_lead``, which also interpolates other time grids and names every error).
 
     The planner's hot path: rclpy's ``deserialize_message`` of a 31-point lead prediction plus
-    ``msg_to_lead`` costs ~0.8 ms per cycle on this machine (this: 0.09 ms; BENCHMARKS.md); it reads the
-    numbers straight from the
-    wire CDR of a ``raw=True`` subscription with a few vectorised gathers (offsets precomputed for
-    both 8-byte phases of the point block). It accepts a message only if it passes the same checks
-    as ``msg_to_lead`` on the stage grid (joint, counts, finite values, speed >= 0, stamps), so the
-    result is identical (tested).
+    ``msg_to_lead`` costs ~0.8 ms per cycle on this machine (this: 0.09 ms; BENCHMARKS.md); it reads
+    the numbers straight from the wire CDR of a ``raw=True`` subscription with a few vectorised
+    gathers (offsets precomputed for both 8-byte phases of the point block). It accepts a message
+    only if it passes the same checks as ``msg_to_lead`` on the stage grid (joint, counts, finite
+    values, speed >= 0, stamps), so the result is identical (tested).
     """
 
     def __init__(self, horizon: int, t_d: float) -> None:
