@@ -245,3 +245,51 @@ def test_ema_checkpoint_is_the_average_of_the_raw_weights_and_resumes(tmp_path, 
     assert a["epoch"] == b["epoch"] == 3
     for k in a["ema"]:
         torch.testing.assert_close(a["ema"][k], b["ema"][k], rtol=0, atol=0)
+
+
+def test_loss_sampling_is_unbiased_bounded_and_resumes(tmp_path, tiny):
+    from plannetx_ros.core.learning.train import sampling_probs, train
+
+    for bad in ({"sampling": "hard"}, {"sampling_mix": 0.0}, {"sampling_mix": 1.5}, {"sampling_mix": True}):
+        with pytest.raises(ValueError, match="TrainConfig.sampling"):
+            TrainConfig(**bad)
+    score = torch.tensor([0.0, 1.0, 3.0, 96.0])
+    p = sampling_probs(score, 0.5)
+    assert float(p.sum()) == pytest.approx(1.0, abs=1e-12)
+    np.testing.assert_allclose(p.numpy(), 0.5 / 4 + 0.5 * score.double().numpy() / 100.0)
+    w = 1.0 / (4 * p)
+    assert float(w.max()) <= 1.0 / 0.5 + 1e-12  # weights bounded by 1 / mix
+    # importance weights make the weighted mean an unbiased estimate of the plain mean
+    loss = torch.tensor([0.5, 2.0, 1.0, 7.0], dtype=torch.float64)
+    assert float((p * w * loss).sum()) == pytest.approx(float(loss.mean()), rel=1e-12)
+    np.testing.assert_allclose(sampling_probs(torch.zeros(3), 0.5).numpy(), 1 / 3)
+
+    base = dict(model="plannetx", width=16, depth=1, lr=1e-2, batch_size=8, seed=4, sampling="loss", sampling_mix=0.3)
+    train(TrainConfig(**base, epochs=3, out=str(tmp_path / "straight")), CFG, tiny, tiny)
+    train(TrainConfig(**base, epochs=3, out=str(tmp_path / "split"), time_budget_s=1e-9), CFG, tiny, tiny)
+    train(TrainConfig(**base, epochs=3, out=str(tmp_path / "split")), CFG, tiny, tiny)
+    a = torch.load(tmp_path / "straight" / "last.pt", weights_only=False)
+    b = torch.load(tmp_path / "split" / "last.pt", weights_only=False)
+    assert a["epoch"] == b["epoch"] == 3 and a["score"].shape == (len(tiny.x0),)
+    torch.testing.assert_close(a["score"], b["score"], rtol=0, atol=0)
+    for k in a["model"]:
+        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
+    # the scores are the per-instance losses the last batches saw: positive, finite
+    assert bool(torch.isfinite(a["score"]).all()) and float(a["score"].min()) > 0
+    # it learns: the loss falls as with uniform batches
+    import json
+
+    recs = [json.loads(line) for line in (tmp_path / "straight" / "metrics.jsonl").read_text().splitlines()]
+    assert recs[-1]["val_loss"] < recs[0]["val_loss"]
+
+
+def test_a_model_first_run_in_inference_mode_still_trains(tiny):
+    torch.manual_seed(0)
+    m = PlanNetX(CFG, width=16, depth=1)
+    x0, P = torch.tensor(tiny.x0[:4], dtype=torch.float32), torch.tensor(tiny.P[:4], dtype=torch.float32)
+    X, U = torch.tensor(tiny.X[:4], dtype=torch.float32), torch.tensor(tiny.U[:4], dtype=torch.float32)
+    with torch.inference_mode():
+        m(x0, P)  # caches the dynamics matrices
+    loss = loss_fn("plannetx", m, x0, P, X, U, 0.98)
+    loss.backward()
+    assert all(p.grad is not None and bool(torch.isfinite(p.grad).all()) for p in m.parameters())

@@ -63,7 +63,9 @@ class _Base(nn.Module):
         float64 model uses the exact float64 matrices)."""
         if dtype not in self._dyn:
             a_d, b_d = discrete_matrices(self.t_d)
-            self._dyn[dtype] = (torch.tensor(np.array(a_d).T, dtype=dtype), torch.tensor(np.array(b_d), dtype=dtype))
+            with torch.inference_mode(False):  # made in inference mode, autograd could not use them later
+                self._dyn[dtype] = (torch.tensor(np.array(a_d).T, dtype=dtype),
+                                    torch.tensor(np.array(b_d), dtype=dtype))
         return self._dyn[dtype]
 
     def stage_features(self, x: torch.Tensor, p: torch.Tensor, k: int) -> torch.Tensor:

@@ -36,6 +36,7 @@ from .models import BC, PlanNetX, PlanNetXEnc
 
 log = logging.getLogger(__name__)
 
+SAMPLINGS = ("uniform", "loss")
 _CLASS = {"plannetx": "PlanNetX", "plannetx_enc": "PlanNetXEnc", "plannetx_lu": "PlanNetX", "bc": "BC"}
 
 
@@ -55,6 +56,13 @@ class TrainConfig:
     ema: decay per optimiser step of an exponential moving average of the weights (0 = off). When on,
     validation, the best checkpoint and the test metrics use the averaged weights (the raw weights'
     validation trajectory MSE is logged beside them as ``val_traj_mse_raw``).
+    sampling: how an epoch's n training instances are drawn. ``uniform``: a permutation (each once).
+    ``loss``: with replacement, instance i with probability p_i = sampling_mix / n + (1 - sampling_mix)
+    * l_i / sum(l), l_i its latest per-instance training loss (scored once at the start, then updated
+    whenever it is in a batch), and its loss weighted by 1 / (n p_i), so the objective is unchanged
+    (importance sampling; the weight is at most 1 / sampling_mix). Why: the test error is dominated
+    by a few hard instances (the worst 1 % carry half of the trajectory MSE), which uniform
+    batches visit once per epoch.
     """
 
     model: str = "plannetx"
@@ -81,6 +89,8 @@ class TrainConfig:
     init_from: str = ""
     project: bool = False
     ema: float = 0.0
+    sampling: str = "uniform"
+    sampling_mix: float = 0.5
 
     def __post_init__(self) -> None:
         if self.model not in BACKENDS:
@@ -112,6 +122,11 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.time_budget_s must be >= 0, got {self.time_budget_s}")
         if isinstance(self.ema, bool) or not isinstance(self.ema, (int, float)) or not 0 <= self.ema < 1:
             raise ValueError(f"TrainConfig.ema must be a decay in [0, 1) (0 = off), got {self.ema!r}")
+        if self.sampling not in SAMPLINGS:
+            raise ValueError(f"TrainConfig.sampling must be one of {SAMPLINGS}, got {self.sampling!r}")
+        if isinstance(self.sampling_mix, bool) or not isinstance(self.sampling_mix, (int, float)) \
+                or not 0 < self.sampling_mix <= 1:
+            raise ValueError(f"TrainConfig.sampling_mix must be in (0, 1] (the uniform share), got {self.sampling_mix!r}")
 
     @classmethod
     def from_yaml(cls, path: str | Path, **overrides: Any) -> "TrainConfig":
@@ -145,17 +160,40 @@ def _model_args_of(model: torch.nn.Module) -> dict:
 
 
 def loss_fn(backend: str, model: torch.nn.Module, x0: torch.Tensor, P: torch.Tensor, X: torch.Tensor,
-            U: torch.Tensor, gamma: float) -> torch.Tensor:
-    """The training loss of ``backend`` on one batch (see module docstring)."""
+            U: torch.Tensor, gamma: float, reduce: bool = True) -> torch.Tensor:
+    """The training loss of ``backend`` on one batch (see module docstring): the batch mean, or
+    with ``reduce=False`` the per-instance losses (B,)."""
     if backend == "bc":
-        return (model(x0, P) - U[:, 0]).pow(2).mean()
-    Xh, Uh = model(x0, P)
-    n = U.shape[1]
-    if backend == "plannetx_lu":
-        w = gamma ** torch.arange(n, dtype=U.dtype)
-        return ((Uh - U).pow(2) * w).sum(1).mean() / n
-    w = gamma ** torch.arange(1, n + 1, dtype=X.dtype)
-    return ((Xh[:, 1:] - X[:, 1:]).pow(2).sum(2) * w).sum(1).mean() / n
+        per = (model(x0, P) - U[:, 0]).pow(2)
+    else:
+        Xh, Uh = model(x0, P)
+        n = U.shape[1]
+        if backend == "plannetx_lu":
+            w = gamma ** torch.arange(n, dtype=U.dtype)
+            per = ((Uh - U).pow(2) * w).sum(1) / n
+        else:
+            w = gamma ** torch.arange(1, n + 1, dtype=X.dtype)
+            per = ((Xh[:, 1:] - X[:, 1:]).pow(2).sum(2) * w).sum(1) / n
+    return per.mean() if reduce else per
+
+
+def _score(tcfg: TrainConfig, model: torch.nn.Module, tensors: tuple[torch.Tensor, ...],
+           chunk: int = 8192) -> torch.Tensor:
+    """Per-instance training losses (n,) of ``model`` (no autograd), for loss-proportional sampling."""
+    x0, P, X, U = tensors
+    with torch.no_grad():  # not inference_mode: the scores are updated in place during training
+        return torch.cat([loss_fn(tcfg.model, model, x0[i:i + chunk], P[i:i + chunk], X[i:i + chunk],
+                                  U[i:i + chunk], tcfg.gamma, reduce=False) for i in range(0, len(x0), chunk)])
+
+
+def sampling_probs(score: torch.Tensor, mix: float) -> torch.Tensor:
+    """p_i = mix / n + (1 - mix) l_i / sum(l) (float64, sums to 1); uniform where all l_i are 0."""
+    s = score.double().clamp_min(0.0)
+    n = len(s)
+    tot = float(s.sum())
+    if not math.isfinite(tot) or tot <= 0.0:
+        return torch.full((n,), 1.0 / n, dtype=torch.float64)
+    return mix / n + (1.0 - mix) * s / tot
 
 
 def init_enc_from_policy(model: PlanNetXEnc, init: PlanNetX, source: str = "") -> None:
@@ -238,6 +276,7 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=tcfg.epochs, eta_min=tcfg.lr * tcfg.lr_final_factor)
     gen = torch.Generator().manual_seed(tcfg.seed)
     start_epoch, best, best_epoch = 0, math.inf, -1
+    score: Optional[torch.Tensor] = None  # per-instance losses (sampling == "loss")
     last = out / "last.pt"
     if last.exists():
         state = torch.load(last, map_location="cpu", weights_only=False)
@@ -256,6 +295,7 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
         gen.set_state(state["gen"])
         torch.set_rng_state(state["torch_rng"])
         start_epoch, best, best_epoch = state["epoch"], state["best"], state["best_epoch"]
+        score = state.get("score")
         log.info("resuming %s at epoch %d (best val %.4g at epoch %d)", out, start_epoch, best, best_epoch)
 
     x0, P, X, U = _tensors(train_data)
@@ -264,6 +304,12 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
                 "test": test_data.identity if test_data is not None else None}
     n = x0.shape[0]
     t_start = time.perf_counter()
+    if tcfg.sampling == "loss" and score is None:
+        model.eval()
+        score = _score(tcfg, model, (x0, P, X, U))
+        log.info("scored %d training instances in %.0f s (mean loss %.4g, top 1 %% share %.2f)", n,
+                 time.perf_counter() - t_start, float(score.mean()),
+                 float(score.topk(max(1, n // 100)).values.sum() / score.sum().clamp_min(1e-30)))
     wall_before = 0.0
     if (out / "metrics.jsonl").exists() and start_epoch > 0:
         lines = [json.loads(line) for line in open(out / "metrics.jsonl", encoding="utf-8") if line.strip()]
@@ -274,11 +320,21 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
     summary: dict[str, Any] = {}
     for epoch in range(start_epoch, tcfg.epochs):
         model.train()
-        perm = torch.randperm(n, generator=gen)
+        if score is None:
+            perm, weight = torch.randperm(n, generator=gen), None
+        else:
+            probs = sampling_probs(score, tcfg.sampling_mix)
+            perm = torch.multinomial(probs, n, replacement=True, generator=gen)
+            weight = (1.0 / (n * probs)).float()
         tot, cnt = 0.0, 0
         for i in range(0, n, tcfg.batch_size):
             idx = perm[i:i + tcfg.batch_size]
-            loss = loss_fn(tcfg.model, model, x0[idx], P[idx], X[idx], U[idx], tcfg.gamma)
+            if weight is None:
+                loss = loss_fn(tcfg.model, model, x0[idx], P[idx], X[idx], U[idx], tcfg.gamma)
+            else:
+                per = loss_fn(tcfg.model, model, x0[idx], P[idx], X[idx], U[idx], tcfg.gamma, reduce=False)
+                score[idx] = per.detach()
+                loss = (per * weight[idx]).mean()
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -313,7 +369,7 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
             fh.write(json.dumps(rec) + "\n")
         tmp = out / "last.pt.tmp"
         torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(),
-                    "ema": ema_model.state_dict() if ema_model is not None else None,
+                    "ema": ema_model.state_dict() if ema_model is not None else None, "score": score,
                     "gen": gen.get_state(), "torch_rng": torch.get_rng_state(), "epoch": epoch + 1, "best": best,
                     "best_epoch": best_epoch, "train_config": dataclasses.asdict(tcfg),
                     "ocp_config_hash": cfg.config_hash()}, tmp)
