@@ -46,6 +46,10 @@ def test_three_processes_lockstep_swap_from_another_process_and_bag(domain_id, r
         bad = subprocess.run(CLI + ["swap", "bogus", "--domain-id", str(domain_id)], env=ros_env,
                              capture_output=True, text=True, timeout=60)
         assert bad.returncode == 1 and "unknown planner 'bogus'" in bad.stdout and "valid planners" in bad.stdout
+        # the tester must have discovered the planner's writers before the first plan, or (volatile
+        # QoS) that plan never reaches it (one CI run on 2026-12-15 saw the tester get fewer than 36)
+        assert client.spin_until(lambda: client.node.count_publishers(PLAN) >= 1 and client.node.count_publishers(
+            "/plannetx/planner/status") >= 1, timeout=60.0), "tester did not discover the planner"
         player = group.start("scenario_player", {"scenario": "speed_limit_down_0", "exit_on_done": True,
                                                  "wait_for_subscribers": 2, "wait_for_logger": True,
                                                  "min_step_period_s": 0.25})  # room for the swap process to start, even on a loaded machine
@@ -58,7 +62,7 @@ def test_three_processes_lockstep_swap_from_another_process_and_bag(domain_id, r
         assert swap.returncode == 0 and "planner set to brake" in out, out
         n_seen = len([s for s in status if s.get("event") == "plan"])
         assert _wait_exit(player, 90) == 0
-        assert client.spin_until(lambda: len(plans) >= 36, timeout=10.0)
+        assert client.spin_until(lambda: len(plans) >= 36, timeout=10.0), f"tester received {len(plans)} of 36 plans"
     finally:
         rcs = group.stop()
         client.close()
