@@ -75,6 +75,11 @@ class SwapAt(threading.Thread):
         self.result: Optional[tuple[bool, str]] = None
         self.error: Optional[str] = None
         self.clock_s = -1.0
+        self._give_up = threading.Event()
+
+    def stop(self) -> None:
+        """Give up waiting for the swap time (the scenario is over); the thread then closes its node."""
+        self._give_up.set()
 
     def run(self) -> None:
         from rosgraph_msgs.msg import Clock
@@ -88,7 +93,14 @@ class SwapAt(threading.Thread):
             return
         try:
             def on_clock(msg: Any) -> None:
-                self.clock_s = msg.clock.sec + msg.clock.nanosec * 1e-9
+                self.clock_s = max(self.clock_s, msg.clock.sec + msg.clock.nanosec * 1e-9)
+
+            def on_ego(msg: Any) -> None:
+                # the ego state carries the same simulated stamp as /clock, and the player waits for
+                # this subscription before it starts (a /clock match can come late: seen once, the
+                # scenario then ended before the swap)
+                st = msg.header.stamp
+                self.clock_s = max(self.clock_s, st.sec + st.nanosec * 1e-9)
 
             client.node.create_subscription(Clock, "/clock", on_clock, interface_qos())
             client.param_client(timeout=self.timeout)
@@ -100,14 +112,17 @@ class SwapAt(threading.Thread):
             # (the player counts the subscribers of all three scenario topics, so subscribe to all three)
             from std_msgs.msg import Float64MultiArray
             from trajectory_msgs.msg import JointTrajectory
-            for msg_type, topic in ((JointTrajectory, "/plannetx/scenario/ego_state"),
-                                    (JointTrajectory, "/plannetx/scenario/lead_prediction"),
-                                    (Float64MultiArray, "/plannetx/scenario/speed_limit")):
-                client.node.create_subscription(msg_type, topic, lambda m: None, interface_qos())
+            for msg_type, topic, cb in ((JointTrajectory, "/plannetx/scenario/ego_state", on_ego),
+                                        (JointTrajectory, "/plannetx/scenario/lead_prediction", lambda m: None),
+                                        (Float64MultiArray, "/plannetx/scenario/speed_limit", lambda m: None)):
+                client.node.create_subscription(msg_type, topic, cb, interface_qos())
+            due = lambda: self.clock_s >= self.t_swap_s - 1e-9  # noqa: E731
             if self.result is not None:
                 pass
-            elif client.spin_until(lambda: self.clock_s >= self.t_swap_s - 1e-9, self.timeout):
+            elif client.spin_until(lambda: due() or self._give_up.is_set(), self.timeout) and due():
                 self.result = client.set_planner(self.target, self.timeout)
+            elif self._give_up.is_set():
+                self.error = f"the scenario ended before simulated time {self.t_swap_s:g} s"
             else:
                 self.error = f"simulated time never reached {self.t_swap_s:g} s"
         except Exception as exc:  # noqa: BLE001

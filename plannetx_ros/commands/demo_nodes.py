@@ -73,6 +73,8 @@ def run(args: argparse.Namespace) -> int:
                            timeout=120.0)
             if swap is not None:
                 swap.join(5.0)
+                swap.stop()
+                swap.join(30.0)  # a thread still holding its ROS context at exit aborts the interpreter
                 if swap.error or not (swap.result and swap.result[0]):
                     why = swap.error or (swap.result[1] if swap.result else "the scenario ended first")
                     print(f"  swap to {target} failed: {why}")
