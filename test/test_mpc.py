@@ -294,3 +294,34 @@ def test_receding_horizon_branch_and_bound_shortcuts_keep_the_global_optimum(mon
         checked += 1
         assert abs(w.status.objective - ref) <= 1e-7 * max(1.0, abs(ref)), (w.status.objective, ref)
     assert checked >= 20 and calls["reused"] > 0 and calls["seeded"] > 0, (checked, calls)
+
+
+def test_dual_bound_cutoff_is_a_valid_lower_bound():
+    """A solve given a cutoff stops only when its Lagrangian dual bound exceeds the cutoff, and that
+    bound never exceeds the true optimum: with the cutoff just above the optimum the solve must run
+    to convergence; with a cutoff below it, it either converges or stops with a bound between the
+    two. Instances from both samplers (starts above the limit give multipliers near rho)."""
+    pl = make_planner("mpc", CFG, warm_start=False)
+    rng = np.random.default_rng(11)
+    n_cut = 0
+    for i in range(60):
+        p, _ = sample_problem(rng, CFG, overspeed=i % 2 == 1)
+        lim = pl._limits(p)
+        lead = None if p.lead is None else np.ascontiguousarray(p.lead[1:, :2])
+        k = int(rng.integers(1, CFG.horizon + 2))
+        b = pl._bounds(lim, k, k) if lim[3] != "none" else pl._bounds(lim, 1, 1)
+        ref = pl.ocp.solve(p.x0, b, lead)
+        if not ref.ok or ref.penalty < pl.ocp.rho:
+            continue
+        gap = 1e-6 * max(1.0, abs(ref.objective))
+        above = pl.ocp.solve(p.x0, b, lead, cutoff=ref.objective + gap)
+        assert above.ok and not above.cut_off, (i, above.status)
+        assert abs(above.objective - ref.objective) <= 1e-7 * max(1.0, abs(ref.objective))
+        below = pl.ocp.solve(p.x0, b, lead, cutoff=ref.objective - 1e3 * gap - 1.0)
+        if below.cut_off:
+            n_cut += 1
+            assert ref.objective - 1e3 * gap - 1.0 < below.objective <= ref.objective + gap, (i, below.objective)
+            assert below.iterations < ref.iterations
+        else:
+            assert below.ok and abs(below.objective - ref.objective) <= 1e-7 * max(1.0, abs(ref.objective))
+    assert n_cut >= 10, n_cut

@@ -114,9 +114,113 @@ static inline double ehess(const prob_t *p, int q) {
     return 2.0 * p->waN;
 }
 
+/* Lagrangian dual bound g(lam) = min over (U, sigma, zeta) of the Lagrangian at multipliers lam,
+ * a valid lower bound on the optimum for any lam >= 0 (weak duality). The multipliers are made
+ * dual feasible first: a box row's lam is clipped to [0, rho] and its sigma >= 0 row takes
+ * rho - lam (so sigma drops out); the zeta >= 0 rows get 0 and zeta, zetaA are minimised in
+ * closed form; what is left is a convex LQ problem in U, solved by one Riccati recursion.
+ * Used to stop a solve early once it is proven to end above the branch-and-bound incumbent.
+ * Scratch: (N+1)*16 + N*4 + 2N + (N+1)*4 + N doubles at wk. */
+static double dual_bound(const prob_t *p, const double *L, double *wk) {
+    const int N = p->N;
+    const double *A = p->A, *B = p->B;
+    double *Pm = wk, *Mk = Pm + 16 * (N + 1), *Gk = Mk + 4 * N, *gk = Gk + N;
+    double *Xd = gk + N, *Ud = Xd + 4 * (N + 1);
+    double cst = 0.0;
+    /* stage terms: Q_k = diag(0, l16/ab, 2wa, 2wj), linear q_k; built on the fly in the backward pass */
+    double pvec[4] = {0, 0, 0, 0};
+    for (int k = N; k >= 0; --k) {
+        double Q[16] = {0}, q[4] = {0, 0, 0, 0};
+        if (k >= 1) {
+            const unsigned char *a = p->act + NR * (k - 1);
+            const double *l = L + NR * (k - 1);
+            const double *b = p->bnd + NB * (k - 1);
+            Q[10] = 2.0 * p->wa[k];
+            Q[15] = 2.0 * p->wj[k];
+            q[0] = -p->ws[k];
+            for (int m = 0; m < NB; ++m) if (a[m]) {
+                double lm = l[m] < 0.0 ? 0.0 : (l[m] > p->rho ? p->rho : l[m]);
+                q[COMP[m]] += SG[m] * lm;
+                cst -= SG[m] * lm * b[m];
+            }
+            if (a[16]) {
+                double l16 = l[16] > 0.0 ? l[16] : 0.0, l17 = l[17] > 0.0 ? l[17] : 0.0;
+                double sl = p->lead[2 * (k - 1)], vl = p->lead[2 * (k - 1) + 1];
+                Q[5] += l16 / p->ab;
+                q[0] += l16 + l17;
+                q[1] += l16 * p->tb;
+                cst += -l16 * (vl * vl / (2.0 * p->ab) + sl) + l17 * (p->dmin - sl)
+                       - (l16 + l17) * (l16 + l17) / (4.0 * p->wd);
+            }
+            if (a[19]) {
+                double l19 = l[19] > 0.0 ? l[19] : 0.0, l20 = l[20] > 0.0 ? l[20] : 0.0;
+                q[2] += l19 - l20;
+                cst -= (l19 + l20) * (l19 + l20) / (4.0 * p->waN);
+            }
+        }
+        double *P = Pm + 16 * k;
+        if (k == N) { memcpy(P, Q, sizeof Q); memcpy(pvec, q, sizeof q); continue; }
+        const double *Pn = Pm + 16 * (k + 1);
+        double PB[4], PA[16], M[4];
+        for (int i = 0; i < 4; ++i) PB[i] = Pn[4 * i] * B[0] + Pn[4 * i + 1] * B[1] + Pn[4 * i + 2] * B[2] + Pn[4 * i + 3] * B[3];
+        double G = 2.0 * p->wu[k] + B[0] * PB[0] + B[1] * PB[1] + B[2] * PB[2] + B[3] * PB[3];
+        if (!(G > 0.0) || !isfinite(G)) return -INFINITY;
+        for (int r = 0; r < 4; ++r) M[r] = A[r] * PB[0] + A[4 + r] * PB[1] + A[8 + r] * PB[2] + A[12 + r] * PB[3];
+        double g = B[0] * pvec[0] + B[1] * pvec[1] + B[2] * pvec[2] + B[3] * pvec[3];
+        memcpy(Mk + 4 * k, M, sizeof M);
+        Gk[k] = G;
+        gk[k] = g;
+        if (k == 0) break;
+        for (int i = 0; i < 4; ++i)
+            for (int j = 0; j < 4; ++j)
+                PA[4 * i + j] = Pn[4 * i] * A[j] + Pn[4 * i + 1] * A[4 + j] + Pn[4 * i + 2] * A[8 + j] + Pn[4 * i + 3] * A[12 + j];
+        for (int i = 0; i < 4; ++i)
+            for (int j = 0; j < 4; ++j)
+                P[4 * i + j] = Q[4 * i + j] + A[i] * PA[j] + A[4 + i] * PA[4 + j] + A[8 + i] * PA[8 + j] + A[12 + i] * PA[12 + j] - M[i] * M[j] / G;
+        double np[4];
+        for (int r = 0; r < 4; ++r)
+            np[r] = q[r] + A[r] * pvec[0] + A[4 + r] * pvec[1] + A[8 + r] * pvec[2] + A[12 + r] * pvec[3] - M[r] * g / G;
+        memcpy(pvec, np, sizeof np);
+    }
+    /* forward: the minimiser, then the Lagrangian evaluated there */
+    memcpy(Xd, p->x0, 4 * sizeof(double));
+    for (int k = 0; k < N; ++k) {
+        const double *x = Xd + 4 * k, *M = Mk + 4 * k;
+        double u = -(gk[k] + M[0] * x[0] + M[1] * x[1] + M[2] * x[2] + M[3] * x[3]) / Gk[k];
+        Ud[k] = u;
+        double *y = Xd + 4 * (k + 1);
+        for (int i = 0; i < 4; ++i)
+            y[i] = A[4 * i] * x[0] + A[4 * i + 1] * x[1] + A[4 * i + 2] * x[2] + A[4 * i + 3] * x[3] + B[i] * u;
+    }
+    double f = cst;
+    for (int k = 0; k <= N; ++k) {
+        const double *x = Xd + 4 * k;
+        f += p->wa[k] * x[2] * x[2] + p->wj[k] * x[3] * x[3] - p->ws[k] * x[0];
+        if (k < N) f += p->wu[k] * Ud[k] * Ud[k];
+        if (k == 0) continue;
+        const unsigned char *a = p->act + NR * (k - 1);
+        const double *l = L + NR * (k - 1);
+        for (int m = 0; m < NB; ++m) if (a[m]) {
+            double lm = l[m] < 0.0 ? 0.0 : (l[m] > p->rho ? p->rho : l[m]);
+            f += SG[m] * lm * x[COMP[m]];
+        }
+        if (a[16]) {
+            double l16 = l[16] > 0.0 ? l[16] : 0.0, l17 = l[17] > 0.0 ? l[17] : 0.0;
+            f += l16 * (x[1] * x[1] / (2.0 * p->ab) + x[1] * p->tb + x[0]) + l17 * x[0];
+        }
+        if (a[19]) {
+            double l19 = l[19] > 0.0 ? l[19] : 0.0, l20 = l[20] > 0.0 ? l[20] : 0.0;
+            f += (l19 - l20) * x[2];
+        }
+    }
+    return isfinite(f) ? f : -INFINITY;
+}
+
 /*
- * Returns 0 converged, 1 iteration limit, 2 numerical failure.
- * scal = [wd, waN, rho, dmin, tb, ab, tol]; info out = [obj, iters, stat, prim, mu, max_zeta, max_sigma].
+ * Returns 0 converged, 1 iteration limit, 2 numerical failure, 4 cut off: a dual bound proved the
+ * optimum to be above scal[10] (then info[0] is that bound, not an objective).
+ * scal = [wd, waN, rho, dmin, tb, ab, tol, mu0, lam_dist0, tau_min, cutoff];
+ * info out = [obj, iters, stat, prim, mu, max_zeta, max_sigma, dual bound evaluations].
  */
 int plx_solve(int N, const double *A, const double *B, const double *x0,
               const double *wa, const double *wj, const double *wu, const double *ws,
@@ -130,7 +234,8 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
     int status = 1, it = 0, last_loose = 0;
     const int nrow = N * NR;
     /* workspace */
-    size_t nd = (size_t)nrow * 5 + (size_t)N * (16 + 4 + 4 + 3) + (size_t)(N + 1) * 16 + (size_t)N * NE * 3 + 64;
+    size_t nd = (size_t)nrow * 5 + (size_t)N * (16 + 4 + 4 + 3) + (size_t)(N + 1) * 16 + (size_t)N * NE * 3 + 64
+                + (size_t)(N + 1) * 20 + (size_t)N * 7;
     /* keep in sync with plx_work_size() below */
     /* caller-owned workspace (plx_work_size doubles, N * NR bytes) avoids an allocation per solve */
     double *ws_mem = work;
@@ -154,6 +259,7 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
     double *dE = dX + 4 * (N + 1); /* N*NE */
     double *He = dE + NE * N;      /* N*NE: eliminated extra Hessians */
     double *ge = He + NE * N;      /* N*NE: eliminated extra gradients */
+    double *Dw = ge + NE * N;      /* dual_bound scratch */
 
     /* active rows */
     int m_act = 0;
@@ -207,7 +313,22 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
     rollout(&p, U, X);
     /* Starting point. Cold: well-centred slacks (t * lam = mu0 on every row, sigma-rows at their
      * exact-penalty multiplier rho - lam). Warm: the given iterate, pushed off the boundary. */
-    const double mu0 = scal[7];
+    double mu0 = scal[7];
+    if (!warm) {
+        /* A start that violates box rows (e.g. above the speed limit) puts t * lam ~ rho * violation / 2
+         * on their sigma rows; centring every other row at mu0 = 1 against that makes the first
+         * 10-20 steps tiny (measured: step lengths 1e-8 growing 2x per iteration). Centre the
+         * other rows at a matching level instead (10 rho * mean violation per row; the factor
+         * measured over 1, 3, 10, 30: overspeed cold IPM iterations p95 143 -> 74). */
+        double gs = 0.0;
+        for (int k = 1; k <= N; ++k) {
+            const double *x = X + 4 * k, *b = bnd + NB * (k - 1);
+            const unsigned char *a = act + NR * (k - 1);
+            for (int m = 0; m < NB; ++m) if (a[m]) { double g = SG[m] * (x[COMP[m]] - b[m]); if (g > 0) gs += g; }
+        }
+        double ms = 10.0 * p.rho * gs / (m_act ? m_act : 1);
+        if (ms > mu0) mu0 = ms;
+    }
     for (int k = 1; k <= N; ++k) {
         double *e = E + NE * (k - 1);
         const double *x = X + 4 * k;
@@ -218,6 +339,22 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
          * iterate) get the cold initialisation; the others keep lam and re-derive t */
         unsigned char fresh[NR];
         for (int i = 0; i < NR; ++i) fresh[i] = !warm || !(l[i] > 0.0);
+        if (warm) {
+            /* a warm row whose bound changed (a relaxed or tightened range of the branch-and-bound)
+             * can have t * lam far above the rest; restart such a row (and the rows sharing its
+             * slack) cold instead (threshold measured over 10..1e5) */
+            const double thr = 1e3;
+            rows(&p, k, x, e, c);
+            unsigned char bad[NR];
+            for (int i = 0; i < NR; ++i) {
+                double ti = -c[i] > 1e-6 ? -c[i] : 1e-6;
+                double li = i >= NB && i < 2 * NB ? p.rho - l[i - NB] : l[i];
+                bad[i] = a[i] && !fresh[i] && ti * li > thr;
+            }
+            for (int m = 0; m < NB; ++m) if (bad[m] || bad[NB + m]) fresh[m] = fresh[NB + m] = 1;
+            if (bad[16] || bad[17] || bad[18]) fresh[16] = fresh[17] = fresh[18] = 1;
+            if (bad[19] || bad[20]) fresh[19] = fresh[20] = 1;
+        }
         if (!warm) for (int q = 0; q < NE; ++q) e[q] = 0.0;
         for (int m = 0; m < NB; ++m) if (a[m] && (fresh[m] || fresh[NB + m])) {
             double g = SG[m] * (x[COMP[m]] - b[m]);
@@ -249,7 +386,12 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
         }
         for (int m = 0; m < NB; ++m) if (a[m]) {
             /* sigma-row multiplier from its stationarity: rho - lam_row */
-            if (l[m] > 0.5 * p.rho) l[m] = 0.5 * p.rho;
+            /* cold: split rho evenly; warm: keep the row's multiplier (near rho for a row violated
+             * at the optimum), leaving t * lam >= 1e-3 on the sigma row (halving it there made a
+             * warm start above the speed limit as slow as a cold one) */
+            double cap = 0.5 * p.rho;
+            if (!fresh[m]) { double c2 = p.rho - 1e-3 / t[NB + m]; if (c2 > cap) cap = c2; }
+            if (l[m] > cap) l[m] = cap;
             l[NB + m] = p.rho - l[m];
             if (fresh[m]) t[NB + m] = e[m];
         }
@@ -257,6 +399,9 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
 
     double stat = 0, prim = 0, mu = 0;
     const double tau_min = scal[9] > 0 ? scal[9] : 0.99;
+    const double cutoff = scal[10];
+    double dual_val = 0.0;
+    int n_dual = 0;
     for (it = 0; it <= max_iter; ++it) {
         /* residuals */
         prim = 0; mu = 0;
@@ -326,6 +471,16 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
             for (int i = 16; i < NR; ++i) if (l[i] > fscale) fscale = l[i];
         }
         if (stat <= tol * fscale && prim <= tol && mu <= 0.1 * tol * fscale) { status = 0; break; }
+        if (cutoff < INFINITY && it >= 1) {
+            /* stop once the optimum is proven to lie above the cutoff; the bound is only evaluated
+             * when the primal objective less the complementarity gap already says so */
+            double fo = objective(&p, U, X, E);
+            if (fo - mu * m_act > cutoff) {
+                double g = dual_bound(&p, L, Dw);
+                n_dual++;
+                if (g > cutoff) { status = 4; dual_val = g; break; }
+            }
+        }
         if (it == max_iter) { status = last_loose ? 3 : 1; break; }
         if (!isfinite(stat) || !isfinite(prim) || !isfinite(mu)) { status = 2; break; }
         if (stat <= loose * fscale && prim <= loose && mu <= loose * fscale) last_loose = 1; else last_loose = 0;
@@ -541,17 +696,19 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
         for (int m = 0; m < NB; ++m) if (a[m] && e[m] > max_sigma) max_sigma = e[m];
         if (a[16] && e[8] > max_zeta) max_zeta = e[8];
     }
-    info[0] = objective(&p, U, X, E);
+    info[0] = status == 4 ? dual_val : objective(&p, U, X, E);
     info[1] = it;
     info[2] = stat;
     info[3] = prim;
     info[4] = mu;
     info[5] = max_zeta;
     info[6] = max_sigma;
+    info[7] = n_dual;
     return status;
 }
 
 /* Doubles of workspace plx_solve needs for horizon N. */
 long plx_work_size(int N) {
-    return (long)N * NR * 5 + (long)N * (16 + 4 + 4 + 3) + (long)(N + 1) * 16 + (long)N * NE * 3 + 64;
+    return (long)N * NR * 5 + (long)N * (16 + 4 + 4 + 3) + (long)(N + 1) * 16 + (long)N * NE * 3 + 64
+           + (long)(N + 1) * 20 + (long)N * 7;
 }

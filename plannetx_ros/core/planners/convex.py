@@ -19,6 +19,7 @@ from __future__ import annotations
 import ctypes
 import dataclasses
 import logging
+import math
 from typing import Optional
 
 import numpy as np
@@ -32,7 +33,8 @@ ABSENT = 1e20          # marks a bound row as absent (anything >= 1e19)
 N_ROWS = 21            # rows per stage in the C layout
 N_EXTRA = 10           # extra variables per stage: 8 L1 slacks, zeta (distance), zetaA (terminal)
 STATUS_TEXT = {0: "converged", 1: "iteration limit", 2: "numerical failure",
-               3: "converged to 1e-6 (numerical limit)"}
+               3: "converged to 1e-6 (numerical limit)", 4: "cut off (optimum proven above the cutoff)"}
+CUT_OFF = 4            # status: stopped early, ``objective`` is a dual lower bound above the cutoff
 
 
 @dataclasses.dataclass
@@ -54,6 +56,11 @@ class ConvexResult:
     @property
     def ok(self) -> bool:
         return self.status in (0, 3)
+
+    @property
+    def cut_off(self) -> bool:
+        """Stopped early: the optimum is proven above the requested cutoff (``objective`` is the bound)."""
+        return self.status == CUT_OFF
 
 
 class ConvexOcp:
@@ -79,7 +86,7 @@ class ConvexOcp:
         self.ws = np.ascontiguousarray(cfg.w_s * disc)
         self.wu = np.ascontiguousarray(cfg.w_u * disc[:n])
         self.scal = np.array([cfg.w_slack_dist, cfg.w_slack_a_terminal, self.rho, cfg.d_min,
-                              cfg.t_brake, cfg.a_brake, self.tol, mu0, lam_dist0, 0.0])
+                              cfg.t_brake, cfg.a_brake, self.tol, mu0, lam_dist0, 0.0, math.inf])
         if engine == "ipm":
             self._init_ipm()
         else:
@@ -109,7 +116,7 @@ class ConvexOcp:
         self._T = np.zeros(n * N_ROWS)
         self._L = np.zeros(n * N_ROWS)
         self._X = np.zeros((n + 1, 4))
-        self._info = np.zeros(8)
+        self._info = np.zeros(8)   # obj, iters, stat, prim, mu, max_zeta, max_sigma, dual-bound evaluations
         self._work = np.zeros(int(self._lib.plx_work_size(n)))
         self._act = np.zeros(n * N_ROWS, dtype=np.uint8)
         dp = ctypes.POINTER(ctypes.c_double)
@@ -121,10 +128,16 @@ class ConvexOcp:
                        ptr(self._work), self._act.ctypes.data_as(ctypes.POINTER(ctypes.c_ubyte))]
 
     def solve(self, x0: np.ndarray, bounds: np.ndarray, lead: Optional[np.ndarray],
-              warm: Optional[tuple] = None) -> ConvexResult:
-        """Solve for x0 (4,), bounds (N, 8) and lead (N, 2) [s, v] of stages 1..N (or None)."""
+              warm: Optional[tuple] = None, cutoff: float = math.inf) -> ConvexResult:
+        """Solve for x0 (4,), bounds (N, 8) and lead (N, 2) [s, v] of stages 1..N (or None).
+
+        ``cutoff``: the IPM may stop as soon as a Lagrangian dual bound proves the optimum to be
+        above it (status ``CUT_OFF``, ``objective`` = that bound); a branch-and-bound passes its
+        incumbent. Only the ``ipm`` engine uses it.
+        """
         if self.engine == "casadi":
             return self._solve_casadi(x0, bounds, lead)
+        self.scal[10] = cutoff
         self._x0[:] = x0
         self._bnd[:] = bounds
         has_lead = lead is not None
@@ -135,6 +148,7 @@ class ConvexOcp:
         st = self._lib.plx_solve(self.n, *self._args_static, self.max_iter, self._p_bnd, int(has_lead),
                                  self._p_lead, int(warm is not None), *self._p_out)
         rho = self.rho
+        self.scal[10] = math.inf  # retries below may change the penalty (another objective scale)
         if st in (1, 2) and warm is not None:  # a misleading warm start: retry cold
             st = self._lib.plx_solve(self.n, *self._args_static, self.max_iter, self._p_bnd, int(has_lead),
                                      self._p_lead, 0, *self._p_out)

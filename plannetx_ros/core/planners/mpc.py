@@ -219,9 +219,9 @@ class MpcPlanner:
         n_solves = 0
         iters = 0
 
-        def solve(lo: int, hi: int, ws=None) -> ConvexResult:
+        def solve(lo: int, hi: int, ws=None, cutoff: float = math.inf) -> ConvexResult:
             nonlocal n_solves, iters
-            r = self.ocp.solve(x0, self._bounds(lim, lo, hi), lead, ws)
+            r = self.ocp.solve(x0, self._bounds(lim, lo, hi), lead, ws, cutoff)
             n_solves += 1
             iters += r.iterations
             return r
@@ -275,7 +275,11 @@ class MpcPlanner:
             if parent is not None and self._still_optimal(lim, *parent, lo, hi):
                 r = parent[0]
             else:
-                r = solve(lo, hi, warm if (key == 0 or (k_prev is not None and lo <= k_prev <= hi)) else None)
+                # with an incumbent the solve stops once a dual bound proves the range worse
+                r = solve(lo, hi, warm if (key == 0 or (k_prev is not None and lo <= k_prev <= hi)) else None,
+                          best_obj - self._tol(best_obj))
+                if r.cut_off:
+                    continue
             if not r.ok:
                 if lo == hi:
                     continue  # this K could not be solved; others may
