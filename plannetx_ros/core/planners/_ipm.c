@@ -400,6 +400,7 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
     double stat = 0, prim = 0, mu = 0;
     const double tau_min = scal[9] > 0 ? scal[9] : 0.99;
     const double cutoff = scal[10];
+    const double rho_floor = 4.0 * 2.220446049250313e-16 * scal[2];
     double dual_val = 0.0;
     int n_dual = 0;
     for (it = 0; it <= max_iter; ++it) {
@@ -430,8 +431,11 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                 /* rows by type (no generic row_grad in this hot loop) */
                 for (int m = 0; m < NB; ++m) if (a[m]) {
                     gx[COMP[m]] += SG[m] * l[m];
-                    double gs = p.rho - l[m] - l[NB + m];
-                    if (fabs(gs) > stat) stat = fabs(gs);
+                    /* less the rounding floor of a sum near rho: ulp(1e8) = 1.5e-8 is above the
+                     * 1e-8 tolerance, so without this a small problem converged only by luck
+                     * (measured: warm solves running 60 extra iterations at mu < 1e-12) */
+                    double gs = fabs(p.rho - l[m] - l[NB + m]) - rho_floor;
+                    if (gs > stat) stat = gs;
                 }
                 if (a[16]) {
                     gx[0] += l[16] + l[17];
