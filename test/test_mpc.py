@@ -325,3 +325,58 @@ def test_dual_bound_cutoff_is_a_valid_lower_bound():
         else:
             assert below.ok and abs(below.objective - ref.objective) <= 1e-7 * max(1.0, abs(ref.objective))
     assert n_cut >= 10, n_cut
+
+
+class _FailAtFullPenalty:
+    """Wraps the native library: the solve of one bound pattern fails at the configured exact
+    penalty (as a start far beyond a bound sometimes does), so ConvexOcp takes its real
+    reduced-penalty path for it."""
+
+    def __init__(self, ocp, bounds: np.ndarray) -> None:
+        self._lib, self._ocp, self._bounds = ocp._lib, ocp, bounds
+
+    def __getattr__(self, name):
+        return getattr(self._lib, name)
+
+    def plx_solve(self, *args):
+        if self._ocp.scal[2] == self._ocp.rho and np.array_equal(self._ocp._bnd, self._bounds):
+            return 2
+        return self._lib.plx_solve(*args)
+
+
+@pytest.mark.parametrize("which", ["best", "worst"])
+def test_a_crossing_solved_only_at_a_reduced_penalty_is_bounded_not_compared(monkeypatch, which):
+    """A P(K) solved only with a reduced exact penalty has an objective on another scale: the
+    branch-and-bound uses it as a lower bound (and the same plan re-evaluated at rho as a
+    candidate), so it never claims a wrong optimum; when that K is the optimum it says the plan is
+    not proven."""
+    rng = np.random.default_rng(21)
+    checked = {True: 0, False: 0}
+    while sum(checked.values()) < 8:
+        p, info = sample_problem(rng, CFG, p_change=1.0, overspeed=True)
+        pl = make_planner("mpc", CFG, warm_start=False)
+        lim = pl._limits(p)
+        if lim[3] == "none":
+            continue
+        lead = None if p.lead is None else np.ascontiguousarray(p.lead[1:, :2])
+        objs = [pl.ocp.solve(p.x0, pl._bounds(lim, k, k), lead) for k in range(1, CFG.horizon + 2)]
+        if any(r.penalty < pl.ocp.rho or not r.ok for r in objs):
+            continue
+        f = np.array([r.objective for r in objs])
+        ref = f.min()
+        k0 = int(np.argmin(f) if which == "best" else np.argmax(f)) + 1
+        monkeypatch.setattr(pl.ocp, "_lib", _FailAtFullPenalty(pl.ocp, pl._bounds(lim, k0, k0)))
+        plan = pl.plan(p)
+        monkeypatch.undo()
+        tol = 1e-7 * max(1.0, abs(ref))
+        assert np.all(np.isfinite(plan.states)) and not plan.status.fallback_used
+        assert plan.status.objective >= ref - tol, (plan.status.objective, ref)
+        if plan.status.globally_optimal:
+            assert abs(plan.status.objective - ref) <= tol, (plan.status, ref)
+        else:
+            assert plan.status.solver_status == "reduced_penalty" and "reduced exact penalty" in plan.status.message
+        if which == "worst":
+            assert abs(plan.status.objective - ref) <= tol  # the optimum is elsewhere and still found
+        checked[plan.status.globally_optimal] += 1
+    if which == "best":
+        assert checked[False] >= 1, checked  # some instance where the optimum itself was unsolvable at rho

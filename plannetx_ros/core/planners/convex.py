@@ -52,6 +52,9 @@ class ConvexResult:
     max_sigma: float     # largest exact-penalty slack (hard-row violation)
     warm: Optional[tuple] = None  # (U, E, T, L) for warm-starting a related solve
     penalty: float = 0.0          # exact-penalty weight the solution was obtained with
+    # the same plan's objective at the configured penalty (differs when ``penalty`` was reduced):
+    # then ``objective`` is a lower bound on the optimum at the configured penalty, this an upper one
+    objective_full: float = math.nan
 
     @property
     def ok(self) -> bool:
@@ -163,7 +166,12 @@ class ConvexOcp:
             finally:
                 self.scal[2] = self.rho
         info = self._info
-        return ConvexResult(status=int(st), X=self._X.copy(), U=self._U.copy(), objective=float(info[0]),
+        obj = float(info[0])
+        obj_full = obj
+        if rho < self.rho and st in (0, 3):
+            active = np.abs(bounds) < 1e19
+            obj_full = obj + (self.rho - rho) * float((self._E.reshape(self.n, N_EXTRA)[:, :8] * active).sum())
+        return ConvexResult(status=int(st), X=self._X.copy(), U=self._U.copy(), objective=obj, objective_full=obj_full,
                             iterations=int(info[1]), stationarity=float(info[2]),
                             primal_residual=float(info[3]), max_zeta=float(info[5]),
                             max_sigma=float(info[6]),
@@ -247,6 +255,7 @@ class ConvexOcp:
         S = w[4 * (n + 1) + 2 * n + 1:]
         ok = bool(stats.get("success", False))
         return ConvexResult(status=0 if ok else 2, X=X, U=U, objective=float(sol["f"]), penalty=self.rho,
+                            objective_full=float(sol["f"]),
                             iterations=int(stats.get("iter_count", 0)), stationarity=float("nan"),
                             primal_residual=float("nan"), max_zeta=float(Z.max(initial=0.0) if lead is not None else 0.0),
                             max_sigma=float(S.max(initial=0.0)))

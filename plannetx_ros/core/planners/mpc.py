@@ -27,6 +27,7 @@ P(K) for the seeded K, refined by at most ``local_steps`` neighbouring K.
 """
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import logging
 import math
@@ -134,6 +135,10 @@ class MpcPlanner:
         if best.penalty < self.ocp.rho:
             msgs.append(f"exact penalty reduced to {best.penalty:.0e} after a numerical failure")
             exact = False
+            solver_status = "reduced_penalty"
+        elif not exact and self.mode == "global":
+            msgs.append("a crossing stage could be solved only with a reduced exact penalty: "
+                        "best plan found, not proven globally optimal")
             solver_status = "reduced_penalty"
         if not exact and self.mode == "local":
             msgs.append("local mode: not proven globally optimal")
@@ -265,6 +270,7 @@ class MpcPlanner:
         root_cold = warm is not None and self._prev is not None and self._prev[0].max_sigma > 1e-3
         # best-first branch-and-bound over K in [1, N+1]
         heap: list[tuple[float, int, int, int]] = [(-math.inf, 0, 1, n + 1)]
+        open_bounds: list[float] = []   # lower bounds of crossing stages solved only at a reduced penalty
         parents: dict[int, tuple[ConvexResult, float]] = {}  # node key -> (parent's result, its violation)
         counter = 1
         # Warm-started from the previous step's shifted solution: the root relaxation and every range
@@ -286,6 +292,22 @@ class MpcPlanner:
                 r = solve(lo, hi, ws, best_obj - self._tol(best_obj))
                 if r.cut_off:
                     continue
+            if r.ok and r.penalty < self.ocp.rho:
+                # Solved only with a reduced exact penalty (rare: a start far beyond a bound). Its
+                # objective is on another scale: a valid lower bound at rho, not comparable; the same
+                # plan evaluated at rho is feasible for P(K) when lo == hi.
+                if r.objective >= best_obj - self._tol(best_obj):
+                    continue
+                if lo == hi:
+                    if r.objective_full < best_obj:
+                        best, k_best, best_obj = dataclasses.replace(r, objective=r.objective_full), lo, r.objective_full
+                    open_bounds.append(r.objective)
+                    continue
+                mid = (lo + hi) // 2
+                for a, b in ((lo, mid), (mid + 1, hi)):
+                    heapq.heappush(heap, (max(lb, r.objective), counter, a, b))
+                    counter += 1
+                continue
             if not r.ok:
                 if lo == hi:
                     continue  # this K could not be solved; others may
@@ -313,7 +335,7 @@ class MpcPlanner:
                 if k_prev is not None:
                     k_seed, ws_seed = int(min(max(k_prev, lo), hi)), warm
                 rk = solve(k_seed, k_seed, ws_seed)
-                if rk.ok and rk.objective < best_obj:
+                if rk.ok and rk.penalty >= self.ocp.rho and rk.objective < best_obj:
                     best, k_best, best_obj = rk, k_seed, rk.objective
             split = self._split(k, lo, hi)
             viol = _l1_violation(r.X[1:, 0], r.X[1:, 1], self._bounds(lim, lo, hi))
@@ -323,7 +345,9 @@ class MpcPlanner:
                 heapq.heappush(heap, (r.objective, counter, a, b))
                 parents[counter] = (r, viol)
                 counter += 1
-        return best, k_best, n_solves, iters, True
+        # proven only if no crossing stage solved at a reduced penalty could still be better
+        exact = all(b >= best_obj - self._tol(best_obj) for b in open_bounds)
+        return best, k_best, n_solves, iters, exact
 
     def _still_optimal(self, lim: tuple, r: ConvexResult, viol: float, lo: int, hi: int) -> bool:
         """Whether the parent's relaxed solution r (speed/position-row violation ``viol`` in its own
