@@ -39,7 +39,7 @@ import numpy as np
 from ..config import OcpConfig
 from ..types import Plan, PlanningProblem, PlanStatus
 from ._native import NativeSolverUnavailable
-from .convex import ABSENT, ConvexOcp, ConvexResult
+from .convex import ConvexOcp, ConvexResult
 from .fallback import braking_plan
 
 log = logging.getLogger(__name__)
@@ -170,21 +170,57 @@ class MpcPlanner:
         return v1, v2, sc, ("drop" if v2 < v1 else "rise")
 
     def _bounds(self, lim: tuple, lo: int, hi: int) -> np.ndarray:
-        """Stage bounds for the relaxation R(lo, hi) (lo == hi: the exact P(K))."""
+        """Stage bounds for the relaxation R(lo, hi) (lo == hi: the exact P(K)); rows of stage k are
+        index k - 1: stages < lo before the change, stages >= hi after it, the rest relaxed."""
         v1, v2, sc, kind = lim
         b = self._base.copy()
+        vmax = self.config.v_max
         if kind == "none":
-            np.minimum(b[:, 0], v1, out=b[:, 0])
+            b[:, 0] = min(vmax, v1)
             return b
-        k = self._stage
-        before, after = k < lo, k >= hi
-        vlim = np.where(before, v1, np.where(after, v2, max(v1, v2)))
-        np.minimum(b[:, 0], vlim, out=b[:, 0])
+        b[:lo - 1, 0] = min(vmax, v1)
+        b[lo - 1:hi - 1, 0] = min(vmax, max(v1, v2))
+        b[hi - 1:, 0] = min(vmax, v2)
         if kind == "drop":
-            b[before, 6] = sc
+            b[:lo - 1, 6] = sc
         else:
-            b[after, 7] = sc
+            b[hi - 1:, 7] = sc
         return b
+
+    def _violation_sums(self, lim: tuple, X: np.ndarray) -> np.ndarray:
+        """(3, N+1) prefix sums over stages of trajectory X's speed/position-row violations if the
+        stage is before the change, relaxed, or after it; ``_range_violation`` then gives the L1
+        violation of any R(lo, hi) in O(1) (the branch-and-bound asks for several per solve)."""
+        v1, v2, sc, kind = lim
+        vmax = self.config.v_max
+        s, v = X[1:, 0], X[1:, 1]
+        per = np.empty((3, s.shape[0]))
+        np.maximum(v - min(vmax, v1), 0.0, out=per[0])
+        np.maximum(v - min(vmax, max(v1, v2)), 0.0, out=per[1])
+        np.maximum(v - min(vmax, v2), 0.0, out=per[2])
+        if kind == "drop":
+            per[0] += np.maximum(s - sc, 0.0)
+        else:
+            per[2] += np.maximum(sc - s, 0.0)
+        sums = np.zeros((3, s.shape[0] + 1))
+        np.cumsum(per, axis=1, out=sums[:, 1:])
+        return sums
+
+    def _feasible_k(self, lim: tuple, X: np.ndarray, lo: int, hi: int) -> tuple[int, float, np.ndarray]:
+        """Best crossing K in [lo, hi] for trajectory X, the extra L1 violation of P(K) beyond
+        R(lo, hi), and X's violation sums."""
+        v1, v2, sc, kind = lim
+        s = X[1:, 0]
+        n = self.config.horizon
+        if kind == "drop":
+            crossed = np.nonzero(s > sc + _S_TOL)[0]
+        else:
+            crossed = np.nonzero(s >= sc - _S_TOL)[0]
+        k = (int(crossed[0]) + 1) if crossed.size else n + 1
+        k = int(min(max(k, lo), hi))
+        sums = self._violation_sums(lim, X)
+        extra = _range_violation(sums, k, k) - _range_violation(sums, lo, hi)
+        return k, float(max(extra, 0.0)), sums
 
     def _warm_for(self, problem: PlanningProblem) -> Optional[tuple]:
         """The previous solution shifted by one stage, if it matches this problem's start."""
@@ -198,23 +234,6 @@ class MpcPlanner:
         U, E, T, L = res.warm
         # one stage earlier; the last stage repeated (flat per-stage blocks of 1, 10, 21, 21 values)
         return tuple(np.concatenate((a[w:], a[-w:])) for a, w in ((U, 1), (E, 10), (T, 21), (L, 21)))
-
-    def _feasible_k(self, lim: tuple, X: np.ndarray, lo: int, hi: int) -> tuple[int, float]:
-        """Best crossing K in [lo, hi] for trajectory X and the extra L1 violation of P(K) beyond R(lo, hi)."""
-        v1, v2, sc, kind = lim
-        s, v = X[1:, 0], X[1:, 1]
-        n = self.config.horizon
-        if kind == "drop":
-            crossed = np.nonzero(s > sc + _S_TOL)[0]
-            k = (crossed[0] + 1) if crossed.size else n + 1
-        else:
-            crossed = np.nonzero(s >= sc - _S_TOL)[0]
-            k = (crossed[0] + 1) if crossed.size else n + 1
-        k = int(min(max(k, lo), hi))
-        b_relax = self._bounds(lim, lo, hi)
-        b_exact = self._bounds(lim, k, k)
-        extra = _l1_violation(s, v, b_exact) - _l1_violation(s, v, b_relax)
-        return k, float(max(extra, 0.0))
 
     def _solve(self, problem: PlanningProblem, lead: Optional[np.ndarray]):
         n = self.config.horizon
@@ -247,7 +266,7 @@ class MpcPlanner:
         if self.mode == "local":
             if best is None:
                 root = solve(1, n + 1, warm)
-                k_seed, _ = self._feasible_k(lim, root.X, 1, n + 1)
+                k_seed, _, _ = self._feasible_k(lim, root.X, 1, n + 1)
                 r = solve(k_seed, k_seed, root.warm if root.ok else None)
                 if r.ok:
                     best, k_best, best_obj = r, k_seed, r.objective
@@ -271,7 +290,7 @@ class MpcPlanner:
         # best-first branch-and-bound over K in [1, N+1]
         heap: list[tuple[float, int, int, int]] = [(-math.inf, 0, 1, n + 1)]
         open_bounds: list[float] = []   # lower bounds of crossing stages solved only at a reduced penalty
-        parents: dict[int, tuple[ConvexResult, float]] = {}  # node key -> (parent's result, its violation)
+        parents: dict[int, tuple] = {}  # node key -> (parent's result, its violation, its violation sums)
         counter = 1
         # Warm-started from the previous step's shifted solution: the root relaxation and every range
         # that contains the previous crossing one stage earlier (where that solution is near-optimal;
@@ -282,7 +301,7 @@ class MpcPlanner:
             if lb >= best_obj - self._tol(best_obj):
                 continue
             parent = parents.pop(key, None)
-            if parent is not None and self._still_optimal(lim, *parent, lo, hi):
+            if parent is not None and self._still_optimal(*parent, lo, hi):
                 r = parent[0]
             else:
                 # with an incumbent the solve stops once a dual bound proves the range worse
@@ -322,7 +341,7 @@ class MpcPlanner:
             if lo == hi:
                 best, k_best, best_obj = r, lo, r.objective
                 continue
-            k, extra = self._feasible_k(lim, r.X, lo, hi)
+            k, extra, sums = self._feasible_k(lim, r.X, lo, hi)
             if extra <= 1e-9:
                 best, k_best, best_obj = r, k, r.objective  # relaxation attained: optimal for the range
                 continue
@@ -338,20 +357,20 @@ class MpcPlanner:
                 if rk.ok and rk.penalty >= self.ocp.rho and rk.objective < best_obj:
                     best, k_best, best_obj = rk, k_seed, rk.objective
             split = self._split(k, lo, hi)
-            viol = _l1_violation(r.X[1:, 0], r.X[1:, 1], self._bounds(lim, lo, hi))
+            viol = _range_violation(sums, lo, hi)
             for a, b in ((lo, split), (split + 1, hi)):
                 if a == b and a == k_best:
                     continue  # already solved exactly
                 heapq.heappush(heap, (r.objective, counter, a, b))
-                parents[counter] = (r, viol)
+                parents[counter] = (r, viol, sums)
                 counter += 1
         # proven only if no crossing stage solved at a reduced penalty could still be better
         exact = all(b >= best_obj - self._tol(best_obj) for b in open_bounds)
         return best, k_best, n_solves, iters, exact
 
-    def _still_optimal(self, lim: tuple, r: ConvexResult, viol: float, lo: int, hi: int) -> bool:
+    def _still_optimal(self, r: ConvexResult, viol: float, sums: np.ndarray, lo: int, hi: int) -> bool:
         """Whether the parent's relaxed solution r (speed/position-row violation ``viol`` in its own
-        range, which contains [lo, hi]) solves R(lo, hi) too.
+        range, which contains [lo, hi]; ``sums`` from ``_violation_sums``) solves R(lo, hi) too.
 
         R(lo, hi) is the parent's relaxation with tighter speed/position rows; if r violates them no
         more than before, it is feasible at the same objective, hence optimal (measured: about one
@@ -360,7 +379,7 @@ class MpcPlanner:
         """
         if r.penalty < self.ocp.rho:
             return False
-        return _l1_violation(r.X[1:, 0], r.X[1:, 1], self._bounds(lim, lo, hi)) - viol <= 1e-9
+        return _range_violation(sums, lo, hi) - viol <= 1e-9
 
     def _split(self, k: int, lo: int, hi: int) -> int:
         """Split [lo, hi] into [lo, split] and [split + 1, hi]."""
@@ -391,17 +410,10 @@ class MpcPlanner:
         return float(max((self._box_lo - Y).max(), (Y[:, 1:] - self._box_hi_aj).max(), (Y[:, 0] - vhi).max(), 0.0))
 
 
-def _l1_violation(s: np.ndarray, v: np.ndarray, b: np.ndarray) -> float:
-    """Sum of violations of the speed and position rows of bounds b (the rows that differ between patterns)."""
-    tot = np.maximum(v - b[:, 0], 0.0).sum()
-    shi, slo = b[:, 6], b[:, 7]
-    m = shi < ABSENT / 10
-    if m.any():
-        tot += np.maximum(s[m] - shi[m], 0.0).sum()
-    m = slo > -ABSENT / 10
-    if m.any():
-        tot += np.maximum(slo[m] - s[m], 0.0).sum()
-    return float(tot)
+def _range_violation(sums: np.ndarray, lo: int, hi: int) -> float:
+    """L1 violation of R(lo, hi)'s speed/position rows from ``_violation_sums``: stages < lo before
+    the change, lo..hi-1 relaxed, >= hi after."""
+    return float(sums[0, lo - 1] + sums[1, hi - 1] - sums[1, lo - 1] + sums[2, -1] - sums[2, hi - 1])
 
 
 def _status_text(r: ConvexResult) -> str:
