@@ -40,6 +40,38 @@ typedef struct {
     unsigned char *act;  /* N*NR active flags */
 } prob_t;
 
+/* Flat per-row reductions over all N * NR rows (absent rows: t = 1, lam = 0, c = -1, zero steps).
+ * Compiled with reassociation / no signed zeros so that they vectorise; they see finite data
+ * (the caller stops on a non-finite residual). */
+#define PLX_VEC __attribute__((optimize("associative-math", "no-signed-zeros", "no-trapping-math", "finite-math-only")))
+static PLX_VEC void residuals(int n, const double *C, const double *T, const double *L, double *prim, double *musum) {
+    double pr = 0.0, ms = 0.0;
+    for (int i = 0; i < n; ++i) {
+        double r = fabs(C[i] + T[i]);
+        pr = r > pr ? r : pr;
+        ms += T[i] * L[i];
+    }
+    *prim = pr;
+    *musum = ms;
+}
+
+static PLX_VEC double ratio_test(int n, const double *T, const double *DT, const double *L, const double *DL, double amax) {
+    for (int i = 0; i < n; ++i) {
+        double dti = DT[i] < 0 ? DT[i] : -1.0, dli = DL[i] < 0 ? DL[i] : -1.0;
+        double rt = DT[i] < 0 ? -T[i] / dti : 1.0;
+        double rl = DL[i] < 0 ? -L[i] / dli : 1.0;
+        amax = rt < amax ? rt : amax;
+        amax = rl < amax ? rl : amax;
+    }
+    return amax;
+}
+
+static PLX_VEC double affine_mu(int n, const double *T, const double *DT, const double *L, const double *DL, double a) {
+    double s = 0.0;
+    for (int i = 0; i < n; ++i) s += (T[i] + a * DT[i]) * (L[i] + a * DL[i]);
+    return s;
+}
+
 static void rollout(const prob_t *p, const double *U, double *X) {
     const double *A = p->A, *B = p->B;
     memcpy(X, p->x0, 4 * sizeof(double));
@@ -396,6 +428,9 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
             if (fresh[m]) t[NB + m] = e[m];
         }
     }
+    /* Absent rows carry t = 1, lam = 0, c = -1 and zero steps, so the per-row loops below run
+     * over all rows without branches (vectorised) and absent rows contribute nothing. */
+    for (int i = 0; i < nrow; ++i) if (!act[i]) { T[i] = 1.0; L[i] = 0.0; C[i] = -1.0; DT[i] = DL[i] = 0.0; }
 
     double stat = 0, prim = 0, mu = 0;
     const double tau_min = scal[9] > 0 ? scal[9] : 0.99;
@@ -409,14 +444,8 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
         for (int k = 1; k <= N; ++k) {
             double *c = C + NR * (k - 1);
             rows(&p, k, X + 4 * k, E + NE * (k - 1), c);
-            const unsigned char *a = act + NR * (k - 1);
-            const double *t = T + NR * (k - 1), *l = L + NR * (k - 1);
-            for (int i = 0; i < NR; ++i) if (a[i]) {
-                double r = fabs(c[i] + t[i]);
-                if (r > prim) prim = r;
-                mu += t[i] * l[i];
-            }
         }
+        residuals(nrow, C, T, L, &prim, &mu);
         mu = m_act ? mu / m_act : 0.0;
         /* stationarity via adjoint: pi_N = dL/dx_N, pi_k = dL/dx_k + A^T pi_{k+1}, g_u = 2 wu u + B.pi_{k+1} */
         stat = 0;
@@ -501,7 +530,7 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
             Q[10] = 2.0 * wa[k];
             Q[15] = 2.0 * wj[k];
             for (int q = 0; q < NE; ++q) h[q] = ehess(&p, q);
-            for (int i = 0; i < NR; ++i) w[i] = a[i] ? l[i] / t[i] : 0.0;
+            for (int i = 0; i < NR; ++i) w[i] = l[i] / t[i];   /* 0 for absent rows */
             /* box rows: x-diag contribution after eliminating sigma: w1 w2 / (w1 + w2) */
             for (int m = 0; m < NB; ++m) if (a[m]) {
                 h[m] = w[m] + w[NB + m];
@@ -557,16 +586,15 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
         for (int pass = 0; pass < 2; ++pass) {
             /* rhs multipliers nu_i = lam + w r_p - r_c / t */
             for (int k = 1; k <= N; ++k) {
-                const unsigned char *a = act + NR * (k - 1);
-                const double *t = T + NR * (k - 1), *l = L + NR * (k - 1), *c = C + NR * (k - 1), *w = W + NR * (k - 1);
+                const double *t = T + NR * (k - 1), *c = C + NR * (k - 1), *w = W + NR * (k - 1);
                 double *nu = NU + NR * (k - 1);
                 const double *dta = DT + NR * (k - 1), *dla = DL + NR * (k - 1);
-                for (int i = 0; i < NR; ++i) {
-                    if (!a[i]) { nu[i] = 0; continue; }
-                    double rp = c[i] + t[i];
-                    double rc = l[i] * t[i];
-                    if (pass == 1) rc += dta[i] * dla[i] - sigma_c * mu;
-                    nu[i] = l[i] + w[i] * rp - rc / t[i];
+                if (pass == 0) {
+                    for (int i = 0; i < NR; ++i) nu[i] = w[i] * (c[i] + t[i]);   /* = lam + w rp - lam */
+                } else {
+                    const double smu = sigma_c * mu;
+                    for (int i = 0; i < NR; ++i)
+                        nu[i] = w[i] * (c[i] + t[i]) - (dta[i] * dla[i] - smu) / t[i];
                 }
             }
             /* gradient vectors per stage with extras eliminated; backward vector Riccati */
@@ -650,8 +678,6 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                     double jdz_ = (jdz_expr); \
                     dt[i] = -(c[i] + t[i]) - jdz_; \
                     dl[i] = nu[i] - l[i] + w[i] * jdz_; \
-                    if (dt[i] < 0 && -t[i] / dt[i] < amax) amax = -t[i] / dt[i]; \
-                    if (dl[i] < 0 && -l[i] / dl[i] < amax) amax = -l[i] / dl[i]; \
                 } while (0)
                 for (int m = 0; m < NB; ++m) {
                     if (!a[m]) { dt[m] = dl[m] = dt[NB + m] = dl[NB + m] = 0; continue; }
@@ -669,10 +695,12 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                 } else { dt[19] = dl[19] = dt[20] = dl[20] = 0; }
 #undef ROW_STEP
             }
+            /* ratio test over all rows (absent rows have zero steps) */
+            amax = ratio_test(nrow, T, DT, L, DL, amax);
             if (pass == 0) {
                 /* affine step: centering from the predicted complementarity */
                 double mua = 0;
-                for (int i = 0; i < nrow; ++i) if (act[i]) mua += (T[i] + amax * DT[i]) * (L[i] + amax * DL[i]);
+                mua = affine_mu(nrow, T, DT, L, DL, amax);
                 mua = m_act ? mua / m_act : 0.0;
                 double ratio = mu > 0 ? mua / mu : 0.0;
                 sigma_c = ratio * ratio * ratio;
@@ -689,7 +717,7 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
         /* update */
         for (int k = 0; k < N; ++k) U[k] += alpha * dU[k];
         for (int i = 0; i < N * NE; ++i) E[i] += alpha * dE[i];
-        for (int i = 0; i < nrow; ++i) if (act[i]) { T[i] += alpha * DT[i]; L[i] += alpha * DL[i]; }
+        for (int i = 0; i < nrow; ++i) { T[i] += alpha * DT[i]; L[i] += alpha * DL[i]; }
         rollout(&p, U, X);
     }
 
