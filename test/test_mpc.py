@@ -374,7 +374,8 @@ def test_a_crossing_solved_only_at_a_reduced_penalty_is_bounded_not_compared(mon
         if plan.status.globally_optimal:
             assert abs(plan.status.objective - ref) <= tol, (plan.status, ref)
         else:
-            assert plan.status.solver_status == "reduced_penalty" and "reduced exact penalty" in plan.status.message
+            assert plan.status.solver_status == "reduced_penalty"
+            assert "not proven globally optimal" in plan.status.message, plan.status.message
         if which == "worst":
             assert abs(plan.status.objective - ref) <= tol  # the optimum is elsewhere and still found
         checked[plan.status.globally_optimal] += 1

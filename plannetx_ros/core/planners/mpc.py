@@ -133,7 +133,8 @@ class MpcPlanner:
             success = False
         solver_status = "optimal" if exact else "local"
         if best.penalty < self.ocp.rho:
-            msgs.append(f"exact penalty reduced to {best.penalty:.0e} after a numerical failure")
+            msgs.append(f"exact penalty reduced to {best.penalty:.0e} after a numerical failure: "
+                        "best plan found, not proven globally optimal")
             exact = False
             solver_status = "reduced_penalty"
         elif not exact and self.mode == "global":
