@@ -381,3 +381,30 @@ def test_a_crossing_solved_only_at_a_reduced_penalty_is_bounded_not_compared(mon
         checked[plan.status.globally_optimal] += 1
     if which == "best":
         assert checked[False] >= 1, checked  # some instance where the optimum itself was unsolvable at rho
+
+
+def test_native_bookkeeping_equals_numpy():
+    """The C helpers for the branch-and-bound's bookkeeping (crossing stage, violation prefix sums,
+    true hard-row violation) agree with their numpy definitions on random trajectories."""
+    pl = make_planner("mpc", CFG)
+    if pl._lib is None:
+        pytest.skip("no C compiler: the numpy definitions are the only ones")
+    rng = np.random.default_rng(4)
+    for i in range(200):
+        X = np.empty((CFG.horizon + 1, 4))
+        X[:, 0] = np.cumsum(rng.uniform(0.0, 8.0, CFG.horizon + 1))
+        X[:, 1] = rng.uniform(-1.0, 40.0, CFG.horizon + 1)
+        X[:, 2] = rng.uniform(-7.0, 5.0, CFG.horizon + 1)
+        X[:, 3] = rng.uniform(-6.0, 6.0, CFG.horizon + 1)
+        v1, v2 = rng.uniform(5.0, 40.0, 2)
+        sc = float(X[rng.integers(1, CFG.horizon + 1), 0]) + (0.0 if i % 3 == 0 else rng.uniform(-3.0, 3.0))
+        lim = (v1, v2, sc, "drop" if v2 < v1 else "rise")
+        k, sums = pl._crossing_and_sums(lim, X)
+        assert k == pl._numpy_crossing(lim, X)
+        np.testing.assert_allclose(sums, pl._numpy_violation_sums(lim, X), rtol=1e-12, atol=1e-12)
+        x0 = np.array([X[0, 0], 10.0, 0.0, 0.0])   # a valid start (only the speed limit is read)
+        p = PlanningProblem(x0=x0, lead=None, speed_limit=(v1, v2, sc) if i % 2 else (v1, v1, math.inf))
+        lib, pl._lib = pl._lib, None
+        ref = pl._true_violation(p, X)
+        pl._lib = lib
+        assert pl._true_violation(p, X) == pytest.approx(ref, rel=1e-12, abs=1e-12)

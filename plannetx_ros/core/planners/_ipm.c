@@ -744,3 +744,50 @@ long plx_work_size(int N) {
     return (long)N * NR * 5 + (long)N * (16 + 4 + 4 + 3) + (long)(N + 1) * 16 + (long)N * NE * 3 + 64
            + (long)(N + 1) * 20 + (long)N * 7;
 }
+
+/* Branch-and-bound helpers (numpy on 30-element arrays cost ~25 us per call; these ~1 us).
+ *
+ * plx_violation_sums: prefix sums out (3 x (N+1)) of a trajectory's speed/position-row
+ * violations per stage k = 1..N if the stage is before the change (v <= vb, and s <= sc for a
+ * drop), relaxed (v <= vr) or after it (v <= va, and s >= sc for a rise); kind 1 = drop,
+ * 2 = rise. Returns the first stage (1-based) at or beyond the change (N + 1: none), with the
+ * position tolerance stol (drop: s > sc + stol; rise: s >= sc - stol). */
+int plx_violation_sums(int N, const double *X, double vb, double vr, double va, double sc, int kind,
+                       double stol, double *out) {
+    double *ob = out, *orl = out + (N + 1), *oa = out + 2 * (N + 1);
+    ob[0] = orl[0] = oa[0] = 0.0;
+    int cross = N + 1;
+    for (int k = 1; k <= N; ++k) {
+        double s = X[4 * k], v = X[4 * k + 1];
+        double b = v - vb > 0 ? v - vb : 0.0, r = v - vr > 0 ? v - vr : 0.0, a = v - va > 0 ? v - va : 0.0;
+        if (kind == 1) {
+            if (s - sc > 0) b += s - sc;
+            if (cross > N && s > sc + stol) cross = k;
+        } else {
+            if (sc - s > 0) a += sc - s;
+            if (cross > N && s >= sc - stol) cross = k;
+        }
+        ob[k] = ob[k - 1] + b;
+        orl[k] = orl[k - 1] + r;
+        oa[k] = oa[k - 1] + a;
+    }
+    return cross;
+}
+
+/* Largest violation over stages 1..N of the hard rows: box lo/hi = [v, a, j] and the true
+ * (discontinuous) speed limit: v1 before s_change - stol, v2 beyond s_change + stol, the larger
+ * in between (has_change 0: v1 everywhere); the speed limit is capped at box_hi[0]. */
+double plx_true_violation(int N, const double *X, const double *box_lo, const double *box_hi,
+                          double v1, double v2, double sc, int has_change, double stol) {
+    double worst = 0.0;
+    double vmid = v1 > v2 ? v1 : v2;
+    for (int k = 1; k <= N; ++k) {
+        const double *x = X + 4 * k;
+        double vhi = v1;
+        if (has_change) vhi = x[0] < sc - stol ? v1 : (x[0] > sc + stol ? v2 : vmid);
+        if (vhi > box_hi[0]) vhi = box_hi[0];
+        double d[6] = {box_lo[0] - x[1], box_lo[1] - x[2], box_lo[2] - x[3], x[1] - vhi, x[2] - box_hi[1], x[3] - box_hi[2]};
+        for (int i = 0; i < 6; ++i) if (d[i] > worst) worst = d[i];
+    }
+    return worst;
+}

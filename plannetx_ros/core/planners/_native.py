@@ -90,6 +90,13 @@ def load() -> ctypes.CDLL:
             lib.plx_solve.argtypes = [ctypes.c_int, dp, dp, dp, dp, dp, dp, dp, dp, ctypes.c_int, dp,
                                       ctypes.c_int, dp, ctypes.c_int, dp, dp, dp, dp, dp, dp, dp,
                                       ctypes.POINTER(ctypes.c_ubyte)]
+            lib.plx_violation_sums.restype = ctypes.c_int
+            vp = ctypes.c_void_p   # raw addresses (array.ctypes.data): cheaper per call than data_as
+            lib.plx_violation_sums.argtypes = [ctypes.c_int, vp, ctypes.c_double, ctypes.c_double, ctypes.c_double,
+                                               ctypes.c_double, ctypes.c_int, ctypes.c_double, vp]
+            lib.plx_true_violation.restype = ctypes.c_double
+            lib.plx_true_violation.argtypes = [ctypes.c_int, vp, vp, vp, ctypes.c_double, ctypes.c_double,
+                                               ctypes.c_double, ctypes.c_int, ctypes.c_double]
             lib.plx_work_size.restype = ctypes.c_long
             lib.plx_work_size.argtypes = [ctypes.c_int]
             _LIB = lib

@@ -90,6 +90,11 @@ class MpcPlanner:
         self._stage = np.arange(1, cfg.horizon + 1)
         self._box_lo = np.array([cfg.v_min, cfg.a_min, cfg.j_min])   # v, a, j (for _true_violation)
         self._box_hi_aj = np.array([cfg.a_max, cfg.j_max])
+        self._box_hi = np.array([cfg.v_max, cfg.a_max, cfg.j_max])
+        # the C helpers for the small per-solve bookkeeping (ipm engine only; numpy otherwise)
+        self._lib = getattr(self.ocp, "_lib", None)
+        if self._lib is not None:
+            self._p_box_lo, self._p_box_hi = self._box_lo.ctypes.data, self._box_hi.ctypes.data
         self._prev: Optional[tuple[ConvexResult, int, np.ndarray]] = None  # (result, K, x1 planned)
 
     # ------------------------------------------------------------------ public API
@@ -149,7 +154,8 @@ class MpcPlanner:
                             message="; ".join(msgs) or "ok", objective=best.objective,
                             max_slack=best.max_zeta, max_violation=viol, convex_solves=n_solves,
                             crossing_stage=k_best, globally_optimal=exact)
-        return Plan(X, best.U, status)
+        # X and U checked finite above, fresh copies: skip Plan's own validation (~15 us)
+        return Plan._checked(X, best.U.copy(), status)
 
     # ------------------------------------------------------------------ internals
     def _fallback(self, problem: PlanningProblem, t0: float, reason: str, iters: int = 0, n_solves: int = 0) -> Plan:
@@ -189,6 +195,26 @@ class MpcPlanner:
         return b
 
     def _violation_sums(self, lim: tuple, X: np.ndarray) -> np.ndarray:
+        return self._crossing_and_sums(lim, X)[1]
+
+    def _crossing_and_sums(self, lim: tuple, X: np.ndarray) -> tuple[int, np.ndarray]:
+        """X's first stage at or beyond the change (N + 1: none) and ``_numpy_violation_sums``."""
+        n = self.config.horizon
+        if self._lib is not None and X.flags.c_contiguous and X.dtype == np.float64:
+            v1, v2, sc, kind = lim
+            vmax = self.config.v_max
+            sums = np.empty((3, n + 1))
+            k = self._lib.plx_violation_sums(n, X.ctypes.data, min(vmax, v1), min(vmax, max(v1, v2)),
+                                             min(vmax, v2), sc, 1 if kind == "drop" else 2, _S_TOL, sums.ctypes.data)
+            return int(k), sums
+        return self._numpy_crossing(lim, X), self._numpy_violation_sums(lim, X)
+
+    def _numpy_crossing(self, lim: tuple, X: np.ndarray) -> int:
+        s, sc = X[1:, 0], lim[2]
+        crossed = np.nonzero(s > sc + _S_TOL)[0] if lim[3] == "drop" else np.nonzero(s >= sc - _S_TOL)[0]
+        return (int(crossed[0]) + 1) if crossed.size else self.config.horizon + 1
+
+    def _numpy_violation_sums(self, lim: tuple, X: np.ndarray) -> np.ndarray:
         """(3, N+1) prefix sums over stages of trajectory X's speed/position-row violations if the
         stage is before the change, relaxed, or after it; ``_range_violation`` then gives the L1
         violation of any R(lo, hi) in O(1) (the branch-and-bound asks for several per solve)."""
@@ -210,16 +236,8 @@ class MpcPlanner:
     def _feasible_k(self, lim: tuple, X: np.ndarray, lo: int, hi: int) -> tuple[int, float, np.ndarray]:
         """Best crossing K in [lo, hi] for trajectory X, the extra L1 violation of P(K) beyond
         R(lo, hi), and X's violation sums."""
-        v1, v2, sc, kind = lim
-        s = X[1:, 0]
-        n = self.config.horizon
-        if kind == "drop":
-            crossed = np.nonzero(s > sc + _S_TOL)[0]
-        else:
-            crossed = np.nonzero(s >= sc - _S_TOL)[0]
-        k = (int(crossed[0]) + 1) if crossed.size else n + 1
+        k, sums = self._crossing_and_sums(lim, X)
         k = int(min(max(k, lo), hi))
-        sums = self._violation_sums(lim, X)
         extra = _range_violation(sums, k, k) - _range_violation(sums, lo, hi)
         return k, float(max(extra, 0.0)), sums
 
@@ -400,8 +418,13 @@ class MpcPlanner:
     def _true_violation(self, problem: PlanningProblem, X: np.ndarray) -> float:
         """Largest violation of the hard rows (box and true speed limit) over stages 1..N."""
         c = self.config
-        Y = X[1:, 1:]                                   # v, a, j of stages 1..N
         sl = problem.speed_limit
+        if self._lib is not None and X.flags.c_contiguous and X.dtype == np.float64:
+            return float(self._lib.plx_true_violation(c.horizon, X.ctypes.data,
+                                                      self._p_box_lo, self._p_box_hi, sl.v_max_1, sl.v_max_2,
+                                                      sl.s_change if sl.has_change else 0.0, int(sl.has_change),
+                                                      _S_TOL))
+        Y = X[1:, 1:]                                   # v, a, j of stages 1..N
         if sl.has_change:
             s = X[1:, 0]
             vhi = np.minimum(np.where(s < sl.s_change - _S_TOL, sl.v_max_1, np.where(
