@@ -533,25 +533,25 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
             for (int i = 0; i < NR; ++i) w[i] = l[i] / t[i];   /* 0 for absent rows */
             /* box rows: x-diag contribution after eliminating sigma: w1 w2 / (w1 + w2) */
             for (int m = 0; m < NB; ++m) if (a[m]) {
-                h[m] = w[m] + w[NB + m];
+                h[m] = 1.0 / (w[m] + w[NB + m]);   /* He holds inverses: multiplied, not divided, below */
                 int cc = COMP[m];
-                Q[5 * cc] += w[m] * w[NB + m] / h[m];
+                Q[5 * cc] += w[m] * w[NB + m] * h[m];
             }
             if (a[16]) {
                 double g16[4]; row_grad(&p, 16, x, g16);
                 /* Hessian of the quadratic row: lam / ab on (v, v) */
                 Q[5] += l[16] / p.ab;
-                h[8] += w[16] + w[17] + w[18];
+                h[8] = 1.0 / (h[8] + w[16] + w[17] + w[18]);
                 double cs = w[16] * g16[0] + w[17], cv = w[16] * g16[1]; /* coupling (times -1) */
-                Q[0] += w[16] + w[17] - cs * cs / h[8];
-                Q[1] += w[16] * g16[1] - cs * cv / h[8];
+                Q[0] += w[16] + w[17] - cs * cs * h[8];
+                Q[1] += w[16] * g16[1] - cs * cv * h[8];
                 Q[4] = Q[1];
-                Q[5] += w[16] * g16[1] * g16[1] - cv * cv / h[8];
+                Q[5] += w[16] * g16[1] * g16[1] - cv * cv * h[8];
             }
             if (a[19]) {
-                h[9] += w[19] + w[20];
+                h[9] = 1.0 / (h[9] + w[19] + w[20]);
                 double cpl = w[20] - w[19];
-                Q[10] += w[19] + w[20] - cpl * cpl / h[9];
+                Q[10] += w[19] + w[20] - cpl * cpl * h[9];
             }
         }
         int bad = 0;
@@ -567,7 +567,8 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                 if (!(G > 0.0) || !isfinite(G)) { bad = 1; break; }
                 for (int r = 0; r < 4; ++r) M[r] = A[r] * PB[0] + A[4 + r] * PB[1] + A[8 + r] * PB[2] + A[12 + r] * PB[3];
                 memcpy(Mk + 4 * k, M, sizeof M);
-                Gk[k] = G;
+                const double Gi = 1.0 / G;
+                Gk[k] = Gi;   /* the inverse: the passes multiply */
                 if (k == 0) break;
                 for (int i = 0; i < 4; ++i)
                     for (int j = 0; j < 4; ++j)
@@ -576,7 +577,7 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                 const double *Q = Qf + 16 * (k - 1);
                 for (int i = 0; i < 4; ++i)
                     for (int j = 0; j < 4; ++j)
-                        Pk[4 * i + j] = Q[4 * i + j] + A[i] * PA[j] + A[4 + i] * PA[4 + j] + A[8 + i] * PA[8 + j] + A[12 + i] * PA[12 + j] - M[i] * M[j] / G;
+                        Pk[4 * i + j] = Q[4 * i + j] + A[i] * PA[j] + A[4 + i] * PA[4 + j] + A[8 + i] * PA[8 + j] + A[12 + i] * PA[12 + j] - M[i] * M[j] * Gi;
             }
         }
         if (bad) { status = last_loose ? 3 : 2; break; }
@@ -613,7 +614,7 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                         g_e[m] = gq;
                         int cc = COMP[m];
                         /* q_x += nu sg e_c; Schur: - cpl g / h with cpl = -w sg e_c */
-                        q[cc] += SG[m] * nu[m] + w[m] * SG[m] * gq / h[m];
+                        q[cc] += SG[m] * nu[m] + w[m] * SG[m] * gq * h[m];
                     }
                     if (a[16]) {
                         double g16[4]; row_grad(&p, 16, x, g16);
@@ -622,15 +623,15 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                         q[0] += nu[16] + nu[17];
                         q[1] += nu[16] * g16[1];
                         double cs = w[16] + w[17], cv = w[16] * g16[1];
-                        q[0] += cs * gq / h[8];
-                        q[1] += cv * gq / h[8];
+                        q[0] += cs * gq * h[8];
+                        q[1] += cv * gq * h[8];
                     }
                     if (a[19]) {
                         double gq = egrad(&p, 9, e[9]) - nu[19] - nu[20];
                         g_e[9] = gq;
                         q[2] += nu[19] - nu[20];
                         double cpl = w[20] - w[19];
-                        q[2] -= cpl * gq / h[9];
+                        q[2] -= cpl * gq * h[9];
                     }
                 }
                 if (k == N) { memcpy(pvec, q, sizeof q); continue; }
@@ -641,14 +642,14 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                 const double *M = Mk + 4 * k;
                 double np[4];
                 for (int r = 0; r < 4; ++r)
-                    np[r] = q[r] + A[r] * pvec[0] + A[4 + r] * pvec[1] + A[8 + r] * pvec[2] + A[12 + r] * pvec[3] - M[r] * g / Gk[k];
+                    np[r] = q[r] + A[r] * pvec[0] + A[4 + r] * pvec[1] + A[8 + r] * pvec[2] + A[12 + r] * pvec[3] - M[r] * g * Gk[k];
                 memcpy(pvec, np, sizeof np);
             }
             /* forward pass */
             dX[0] = dX[1] = dX[2] = dX[3] = 0.0;
             for (int k = 0; k < N; ++k) {
                 const double *dx = dX + 4 * k, *M = Mk + 4 * k;
-                double du = -(gk[k] + M[0] * dx[0] + M[1] * dx[1] + M[2] * dx[2] + M[3] * dx[3]) / Gk[k];
+                double du = -(gk[k] + M[0] * dx[0] + M[1] * dx[1] + M[2] * dx[2] + M[3] * dx[3]) * Gk[k];
                 dU[k] = du;
                 double *dy = dX + 4 * (k + 1);
                 for (int i = 0; i < 4; ++i)
@@ -665,14 +666,14 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                 const double *nu = NU + NR * (k - 1);
                 for (int m = 0; m < NB; ++m) if (a[m]) {
                     /* h de = -g - cpl.dx, cpl = -w sg e_c */
-                    de[m] = (-g_e[m] + w[m] * SG[m] * dx[COMP[m]]) / h[m];
+                    de[m] = (-g_e[m] + w[m] * SG[m] * dx[COMP[m]]) * h[m];
                 }
                 if (a[16]) {
                     double g16[4]; row_grad(&p, 16, x, g16);
                     double cdx = (w[16] + w[17]) * dx[0] + w[16] * g16[1] * dx[1];
-                    de[8] = (-g_e[8] + cdx) / h[8];
+                    de[8] = (-g_e[8] + cdx) * h[8];
                 }
-                if (a[19]) de[9] = (-g_e[9] - (w[20] - w[19]) * dx[2]) / h[9];
+                if (a[19]) de[9] = (-g_e[9] - (w[20] - w[19]) * dx[2]) * h[9];
                 /* row steps: dt = -rp - J dz, dl = nu - lam + w J dz (rows by type) */
 #define ROW_STEP(i, jdz_expr) do { \
                     double jdz_ = (jdz_expr); \
