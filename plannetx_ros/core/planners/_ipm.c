@@ -410,7 +410,7 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                 l[i] = mu0 / t[i];
                 if (i == 16 || i == 17) { double ld = scal[8] * p.wd * e[8]; if (ld > l[i]) { l[i] = ld; } }
             } else {
-                const double muw = 1e-3;
+                const double muw = 0.3;   /* measured over 1e-5..3: warm IPM iterations mean 15.7 -> 12.9 */
                 t[i] = -c[i] > 1e-6 ? -c[i] : 1e-6;
                 if (l[i] < 1e-8) l[i] = 1e-8;
                 if (t[i] * l[i] < muw) { if (l[i] > t[i]) t[i] = muw / l[i]; else l[i] = muw / t[i]; }
