@@ -85,13 +85,11 @@ def load() -> ctypes.CDLL:
             if not path.exists():
                 _build(path)
             lib = ctypes.CDLL(str(path))
-            dp = ctypes.POINTER(ctypes.c_double)
             lib.plx_solve.restype = ctypes.c_int
-            lib.plx_solve.argtypes = [ctypes.c_int, dp, dp, dp, dp, dp, dp, dp, dp, ctypes.c_int, dp,
-                                      ctypes.c_int, dp, ctypes.c_int, dp, dp, dp, dp, dp, dp, dp,
-                                      ctypes.POINTER(ctypes.c_ubyte)]
+            vp = ctypes.c_void_p   # raw addresses (array.ctypes.data): cheaper per call than typed pointers
+            lib.plx_solve.argtypes = ([ctypes.c_int] + [vp] * 8 + [ctypes.c_int, vp, ctypes.c_int, vp, ctypes.c_int]
+                                      + [vp] * 8)
             lib.plx_violation_sums.restype = ctypes.c_int
-            vp = ctypes.c_void_p   # raw addresses (array.ctypes.data): cheaper per call than data_as
             lib.plx_violation_sums.argtypes = [ctypes.c_int, vp, ctypes.c_double, ctypes.c_double, ctypes.c_double,
                                                ctypes.c_double, ctypes.c_int, ctypes.c_double, vp]
             lib.plx_true_violation.restype = ctypes.c_double

@@ -16,7 +16,6 @@ Engines:
 """
 from __future__ import annotations
 
-import ctypes
 import dataclasses
 import logging
 import math
@@ -122,13 +121,14 @@ class ConvexOcp:
         self._info = np.zeros(8)   # obj, iters, stat, prim, mu, max_zeta, max_sigma, dual-bound evaluations
         self._work = np.zeros(int(self._lib.plx_work_size(n)))
         self._act = np.zeros(n * N_ROWS, dtype=np.uint8)
-        dp = ctypes.POINTER(ctypes.c_double)
-        ptr = lambda a: a.ctypes.data_as(dp)  # noqa: E731  (pointers cached: buffers live as long as self)
+        # raw addresses, cached (the buffers live as long as self); void* arguments convert ~5 us
+        # faster per call than typed pointers
+        ptr = lambda a: a.ctypes.data  # noqa: E731
         self._args_static = [ptr(self._Am), ptr(self._Bv), ptr(self._x0), ptr(self.wa), ptr(self.wj),
                              ptr(self.wu), ptr(self.ws), ptr(self.scal)]
         self._p_bnd, self._p_lead = ptr(self._bnd), ptr(self._lead)
         self._p_out = [ptr(self._U), ptr(self._E), ptr(self._T), ptr(self._L), ptr(self._X), ptr(self._info),
-                       ptr(self._work), self._act.ctypes.data_as(ctypes.POINTER(ctypes.c_ubyte))]
+                       ptr(self._work), ptr(self._act)]
 
     def solve(self, x0: np.ndarray, bounds: np.ndarray, lead: Optional[np.ndarray],
               warm: Optional[tuple] = None, cutoff: float = math.inf) -> ConvexResult:
