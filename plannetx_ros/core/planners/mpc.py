@@ -18,7 +18,11 @@ solution is itself feasible for some P(K) in the range, it is optimal for the ra
 the range is split at the relaxed solution's own crossing stage (kept at least a quarter of the
 range from either end, so the depth stays logarithmic). Best-first with the incumbent
 seeded from the previous MPC step's K (shifted by one stage) or from the root relaxation's
-crossing. Every convex solve is a Riccati interior-point solve converged to 1e-8 (KKT).
+crossing. Every convex solve is a Riccati interior-point solve converged to 1e-8 (KKT); with an
+incumbent, a solve stops as soon as a Lagrangian dual bound proves its optimum above it (a valid
+lower bound at every iterate, ``ConvexOcp.solve(cutoff=...)``). A convex solve that succeeds only
+with a reduced exact penalty (a start far beyond a bound) is used as a lower bound, never compared
+on the wrong scale; if that leaves a crossing stage open, the status says the plan is not proven.
 The result is the global optimum up to the pruning tolerance ``bnb_rel_tol`` (default 1e-9
 relative on the objective).
 
@@ -121,7 +125,8 @@ class MpcPlanner:
         except Exception as exc:  # a bug or a native failure must never take the caller down
             log.exception("mpc solve raised")
             return self._fallback(problem, t0, f"solver raised {type(exc).__name__}: {exc}")
-        if best is None or not best.ok or not np.all(np.isfinite(best.X)) or not np.all(np.isfinite(best.U)):
+        # a sum is finite only if every entry is (one reduction instead of two isfinite + all)
+        if best is None or not best.ok or not math.isfinite(float(best.X.sum()) + float(best.U.sum())):
             status = "no solution" if best is None else f"convex solve: {_status_text(best)}"
             self._prev = None
             return self._fallback(problem, t0, status, iters, n_solves)
