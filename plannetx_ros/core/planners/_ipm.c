@@ -433,7 +433,9 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
     for (int i = 0; i < nrow; ++i) if (!act[i]) { T[i] = 1.0; L[i] = 0.0; C[i] = -1.0; DT[i] = DL[i] = 0.0; }
 
     double stat = 0, prim = 0, mu = 0;
-    const double tau_min = scal[9] > 0 ? scal[9] : 0.99;
+    /* fraction to the boundary (measured 0.99 / 0.995 / 0.999 / 0.9995: warm IPM iterations mean
+     * 12.9 / 12.7 / 11.3 / 11.7 on the default sampler) */
+    const double tau_min = scal[9] > 0 ? scal[9] : 0.999;
     const double cutoff = scal[10];
     const double rho_floor = 4.0 * 2.220446049250313e-16 * scal[2];
     double dual_val = 0.0;

@@ -34,6 +34,7 @@ N_EXTRA = 10           # extra variables per stage: 8 L1 slacks, zeta (distance)
 STATUS_TEXT = {0: "converged", 1: "iteration limit", 2: "numerical failure",
                3: "converged to 1e-6 (numerical limit)", 4: "cut off (optimum proven above the cutoff)"}
 CUT_OFF = 4            # status: stopped early, ``objective`` is a dual lower bound above the cutoff
+_SAFE_STEP_FRACTION = 0.99   # fraction to the boundary of a retry after a failed solve (default 0.999)
 
 
 @dataclasses.dataclass
@@ -155,16 +156,23 @@ class ConvexOcp:
         if st in (1, 2) and warm is not None:  # a misleading warm start: retry cold
             st = self._lib.plx_solve(self.n, *self._args_static, self.max_iter, self._p_bnd, int(has_lead),
                                      self._p_lead, 0, *self._p_out)
-        while st in (1, 2) and rho > 1e4 * (1 + 1e-9):
-            # Rare: multipliers near rho (an exact penalty of 1e8 on a start far beyond a bound)
-            # exhaust double precision. Retry with a smaller penalty; the caller reports it.
-            rho /= 100.0
-            self.scal[2] = rho
-            try:
+        try:
+            if st in (1, 2):
+                # the default fraction to the boundary (0.999) saves ~10 % of the iterations but
+                # stalled once in 3000 scan instances; 0.99 then converges
+                self.scal[9] = _SAFE_STEP_FRACTION
                 st = self._lib.plx_solve(self.n, *self._args_static, self.max_iter, self._p_bnd, int(has_lead),
                                          self._p_lead, 0, *self._p_out)
-            finally:
-                self.scal[2] = self.rho
+            while st in (1, 2) and rho > 1e4 * (1 + 1e-9):
+                # Rare: multipliers near rho (an exact penalty of 1e8 on a start far beyond a bound)
+                # exhaust double precision. Retry with a smaller penalty; the caller reports it.
+                rho /= 100.0
+                self.scal[2] = rho
+                st = self._lib.plx_solve(self.n, *self._args_static, self.max_iter, self._p_bnd, int(has_lead),
+                                         self._p_lead, 0, *self._p_out)
+        finally:
+            self.scal[2] = self.rho
+            self.scal[9] = 0.0   # back to the solver's default
         info = self._info
         obj = float(info[0])
         obj_full = obj
