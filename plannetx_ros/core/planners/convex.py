@@ -96,6 +96,11 @@ class ConvexOcp:
             self._init_casadi()
 
     # ------------------------------------------------------------------ bounds helpers
+    @property
+    def bounds_buffer(self) -> np.ndarray:
+        """(N, 8) bounds buffer of the ipm engine: fill it and pass it as ``bounds`` to skip a copy."""
+        return self._bnd
+
     def base_bounds(self) -> np.ndarray:
         """(N, 8) bounds with the box constraints and no speed limit or position rows."""
         c = self.cfg
@@ -143,7 +148,8 @@ class ConvexOcp:
             return self._solve_casadi(x0, bounds, lead)
         self.scal[10] = cutoff
         self._x0[:] = x0
-        self._bnd[:] = bounds
+        if bounds is not self._bnd:   # a caller may fill ``bounds_buffer`` in place
+            self._bnd[:] = bounds
         has_lead = lead is not None
         if has_lead:
             self._lead[:] = lead
@@ -179,12 +185,12 @@ class ConvexOcp:
         if rho < self.rho and st in (0, 3):
             active = np.abs(bounds) < 1e19
             obj_full = obj + (self.rho - rho) * float((self._E.reshape(self.n, N_EXTRA)[:, :8] * active).sum())
+        # a cut-off solve is only a bound: no warm-start copies
+        warm_out = None if st == CUT_OFF else (self._U.copy(), self._E.copy(), self._T.copy(), self._L.copy())
         return ConvexResult(status=int(st), X=self._X.copy(), U=self._U.copy(), objective=obj, objective_full=obj_full,
                             iterations=int(info[1]), stationarity=float(info[2]),
                             primal_residual=float(info[3]), max_zeta=float(info[5]),
-                            max_sigma=float(info[6]),
-                            warm=(self._U.copy(), self._E.copy(), self._T.copy(), self._L.copy()),
-                            penalty=rho)
+                            max_sigma=float(info[6]), warm=warm_out, penalty=rho)
 
     # ------------------------------------------------------------------ casadi engine
     def _init_casadi(self) -> None:

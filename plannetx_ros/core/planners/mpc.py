@@ -181,11 +181,16 @@ class MpcPlanner:
             return v2, v2, math.inf, "none"    # already past the change: v2 everywhere
         return v1, v2, sc, ("drop" if v2 < v1 else "rise")
 
-    def _bounds(self, lim: tuple, lo: int, hi: int) -> np.ndarray:
+    def _bounds(self, lim: tuple, lo: int, hi: int, out: Optional[np.ndarray] = None) -> np.ndarray:
         """Stage bounds for the relaxation R(lo, hi) (lo == hi: the exact P(K)); rows of stage k are
-        index k - 1: stages < lo before the change, stages >= hi after it, the rest relaxed."""
+        index k - 1: stages < lo before the change, stages >= hi after it, the rest relaxed.
+        Written into ``out`` (N, 8) when given."""
         v1, v2, sc, kind = lim
-        b = self._base.copy()
+        if out is None:
+            b = self._base.copy()
+        else:
+            b = out
+            b[:] = self._base
         vmax = self.config.v_max
         if kind == "none":
             b[:, 0] = min(vmax, v1)
@@ -266,10 +271,11 @@ class MpcPlanner:
         x0 = problem.x0
         n_solves = 0
         iters = 0
+        bnd_buf = self.ocp.bounds_buffer if self.engine == "ipm" else None
 
         def solve(lo: int, hi: int, ws=None, cutoff: float = math.inf) -> ConvexResult:
             nonlocal n_solves, iters
-            r = self.ocp.solve(x0, self._bounds(lim, lo, hi), lead, ws, cutoff)
+            r = self.ocp.solve(x0, self._bounds(lim, lo, hi, bnd_buf), lead, ws, cutoff)
             n_solves += 1
             iters += r.iterations
             return r
