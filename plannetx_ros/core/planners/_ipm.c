@@ -577,9 +577,10 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                         PA[4 * i + j] = Pn[4 * i] * A[j] + Pn[4 * i + 1] * A[4 + j] + Pn[4 * i + 2] * A[8 + j] + Pn[4 * i + 3] * A[12 + j];
                 double *Pk = Pm + 16 * k;
                 const double *Q = Qf + 16 * (k - 1);
+                /* P is symmetric (Q is): the upper triangle, mirrored */
                 for (int i = 0; i < 4; ++i)
-                    for (int j = 0; j < 4; ++j)
-                        Pk[4 * i + j] = Q[4 * i + j] + A[i] * PA[j] + A[4 + i] * PA[4 + j] + A[8 + i] * PA[8 + j] + A[12 + i] * PA[12 + j] - M[i] * M[j] * Gi;
+                    for (int j = i; j < 4; ++j)
+                        Pk[4 * i + j] = Pk[4 * j + i] = Q[4 * i + j] + A[i] * PA[j] + A[4 + i] * PA[4 + j] + A[8 + i] * PA[8 + j] + A[12 + i] * PA[12 + j] - M[i] * M[j] * Gi;
             }
         }
         if (bad) { status = last_loose ? 3 : 2; break; }
