@@ -91,7 +91,6 @@ class MpcPlanner:
                                  max_iter=max_iter)
         self.engine = self.ocp.engine
         self._base = self.ocp.base_bounds()
-        self._stage = np.arange(1, cfg.horizon + 1)
         self._box_lo = np.array([cfg.v_min, cfg.a_min, cfg.j_min])   # v, a, j (for _true_violation)
         self._box_hi_aj = np.array([cfg.a_max, cfg.j_max])
         self._box_hi = np.array([cfg.v_max, cfg.a_max, cfg.j_max])
@@ -203,9 +202,6 @@ class MpcPlanner:
         else:
             b[hi - 1:, 7] = sc
         return b
-
-    def _violation_sums(self, lim: tuple, X: np.ndarray) -> np.ndarray:
-        return self._crossing_and_sums(lim, X)[1]
 
     def _crossing_and_sums(self, lim: tuple, X: np.ndarray) -> tuple[int, np.ndarray]:
         """X's first stage at or beyond the change (N + 1: none) and ``_numpy_violation_sums``."""
@@ -400,7 +396,7 @@ class MpcPlanner:
 
     def _still_optimal(self, r: ConvexResult, viol: float, sums: np.ndarray, lo: int, hi: int) -> bool:
         """Whether the parent's relaxed solution r (speed/position-row violation ``viol`` in its own
-        range, which contains [lo, hi]; ``sums`` from ``_violation_sums``) solves R(lo, hi) too.
+        range, which contains [lo, hi]; ``sums`` from ``_crossing_and_sums``) solves R(lo, hi) too.
 
         R(lo, hi) is the parent's relaxation with tighter speed/position rows; if r violates them no
         more than before, it is feasible at the same objective, hence optimal (measured: about one
@@ -446,7 +442,7 @@ class MpcPlanner:
 
 
 def _range_violation(sums: np.ndarray, lo: int, hi: int) -> float:
-    """L1 violation of R(lo, hi)'s speed/position rows from ``_violation_sums``: stages < lo before
+    """L1 violation of R(lo, hi)'s speed/position rows from ``_crossing_and_sums``: stages < lo before
     the change, lo..hi-1 relaxed, >= hi after."""
     return float(sums[0, lo - 1] + sums[1, hi - 1] - sums[1, lo - 1] + sums[2, -1] - sums[2, hi - 1])
 
