@@ -146,6 +146,29 @@ static inline double ehess(const prob_t *p, int q) {
     return 2.0 * p->waN;
 }
 
+/* One backward Riccati step for x+ = A x + B u with control weight 2 wu: from the next stage's
+ * value Hessian Pn, M = A' Pn B and Gi = 1 / (2 wu + B' Pn B); if Pk is given, also
+ * Pk = Q + A' Pn A - M M' Gi (symmetric: the upper triangle, mirrored). Returns 0 when the pivot
+ * is not positive and finite. Shared by the IPM's factorisation and the dual bound. */
+static inline __attribute__((always_inline)) int riccati_step(const double *A, const double *B, double wu, const double *Pn, const double *Q,
+                                                                    double *M, double *Gi, double *Pk) {
+    double PB[4], PA[16];
+    for (int i = 0; i < 4; ++i) PB[i] = Pn[4 * i] * B[0] + Pn[4 * i + 1] * B[1] + Pn[4 * i + 2] * B[2] + Pn[4 * i + 3] * B[3];
+    double G = 2.0 * wu + B[0] * PB[0] + B[1] * PB[1] + B[2] * PB[2] + B[3] * PB[3];
+    if (!(G > 0.0) || !isfinite(G)) return 0;
+    for (int r = 0; r < 4; ++r) M[r] = A[r] * PB[0] + A[4 + r] * PB[1] + A[8 + r] * PB[2] + A[12 + r] * PB[3];
+    const double gi = 1.0 / G;
+    *Gi = gi;
+    if (!Pk) return 1;
+    for (int i = 0; i < 4; ++i)
+        for (int j = 0; j < 4; ++j)
+            PA[4 * i + j] = Pn[4 * i] * A[j] + Pn[4 * i + 1] * A[4 + j] + Pn[4 * i + 2] * A[8 + j] + Pn[4 * i + 3] * A[12 + j];
+    for (int i = 0; i < 4; ++i)
+        for (int j = i; j < 4; ++j)
+            Pk[4 * i + j] = Pk[4 * j + i] = Q[4 * i + j] + A[i] * PA[j] + A[4 + i] * PA[4 + j] + A[8 + i] * PA[8 + j] + A[12 + i] * PA[12 + j] - M[i] * M[j] * gi;
+    return 1;
+}
+
 /* Lagrangian dual bound g(lam) = min over (U, sigma, zeta) of the Lagrangian at multipliers lam,
  * a valid lower bound on the optimum for any lam >= 0 (weak duality). The multipliers are made
  * dual feasible first: a box row's lam is clipped to [0, rho] and its sigma >= 0 row takes
@@ -192,33 +215,21 @@ static double dual_bound(const prob_t *p, const double *L, double *wk) {
         }
         double *P = Pm + 16 * k;
         if (k == N) { memcpy(P, Q, sizeof Q); memcpy(pvec, q, sizeof q); continue; }
-        const double *Pn = Pm + 16 * (k + 1);
-        double PB[4], PA[16], M[4];
-        for (int i = 0; i < 4; ++i) PB[i] = Pn[4 * i] * B[0] + Pn[4 * i + 1] * B[1] + Pn[4 * i + 2] * B[2] + Pn[4 * i + 3] * B[3];
-        double G = 2.0 * p->wu[k] + B[0] * PB[0] + B[1] * PB[1] + B[2] * PB[2] + B[3] * PB[3];
-        if (!(G > 0.0) || !isfinite(G)) return -INFINITY;
-        for (int r = 0; r < 4; ++r) M[r] = A[r] * PB[0] + A[4 + r] * PB[1] + A[8 + r] * PB[2] + A[12 + r] * PB[3];
+        double *M = Mk + 4 * k;
+        if (!riccati_step(A, B, p->wu[k], Pm + 16 * (k + 1), Q, M, &Gk[k], k ? P : NULL)) return -INFINITY;
         double g = B[0] * pvec[0] + B[1] * pvec[1] + B[2] * pvec[2] + B[3] * pvec[3];
-        memcpy(Mk + 4 * k, M, sizeof M);
-        Gk[k] = G;
         gk[k] = g;
         if (k == 0) break;
-        for (int i = 0; i < 4; ++i)
-            for (int j = 0; j < 4; ++j)
-                PA[4 * i + j] = Pn[4 * i] * A[j] + Pn[4 * i + 1] * A[4 + j] + Pn[4 * i + 2] * A[8 + j] + Pn[4 * i + 3] * A[12 + j];
-        for (int i = 0; i < 4; ++i)
-            for (int j = 0; j < 4; ++j)
-                P[4 * i + j] = Q[4 * i + j] + A[i] * PA[j] + A[4 + i] * PA[4 + j] + A[8 + i] * PA[8 + j] + A[12 + i] * PA[12 + j] - M[i] * M[j] / G;
         double np[4];
         for (int r = 0; r < 4; ++r)
-            np[r] = q[r] + A[r] * pvec[0] + A[4 + r] * pvec[1] + A[8 + r] * pvec[2] + A[12 + r] * pvec[3] - M[r] * g / G;
+            np[r] = q[r] + A[r] * pvec[0] + A[4 + r] * pvec[1] + A[8 + r] * pvec[2] + A[12 + r] * pvec[3] - M[r] * g * Gk[k];
         memcpy(pvec, np, sizeof np);
     }
     /* forward: the minimiser, then the Lagrangian evaluated there */
     memcpy(Xd, p->x0, 4 * sizeof(double));
     for (int k = 0; k < N; ++k) {
         const double *x = Xd + 4 * k, *M = Mk + 4 * k;
-        double u = -(gk[k] + M[0] * x[0] + M[1] * x[1] + M[2] * x[2] + M[3] * x[3]) / Gk[k];
+        double u = -(gk[k] + M[0] * x[0] + M[1] * x[1] + M[2] * x[2] + M[3] * x[3]) * Gk[k];
         Ud[k] = u;
         double *y = Xd + 4 * (k + 1);
         for (int i = 0; i < 4; ++i)
@@ -561,27 +572,10 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
             /* P_N = Q_N */
             double *P = Pm + 16 * N;
             memcpy(P, Qf + 16 * (N - 1), 16 * sizeof(double));
-            for (int k = N - 1; k >= 0; --k) {
-                const double *Pn = Pm + 16 * (k + 1);
-                double PB[4], PA[16], M[4];
-                for (int i = 0; i < 4; ++i) PB[i] = Pn[4 * i] * B[0] + Pn[4 * i + 1] * B[1] + Pn[4 * i + 2] * B[2] + Pn[4 * i + 3] * B[3];
-                double G = 2.0 * wu[k] + B[0] * PB[0] + B[1] * PB[1] + B[2] * PB[2] + B[3] * PB[3];
-                if (!(G > 0.0) || !isfinite(G)) { bad = 1; break; }
-                for (int r = 0; r < 4; ++r) M[r] = A[r] * PB[0] + A[4 + r] * PB[1] + A[8 + r] * PB[2] + A[12 + r] * PB[3];
-                memcpy(Mk + 4 * k, M, sizeof M);
-                const double Gi = 1.0 / G;
-                Gk[k] = Gi;   /* the inverse: the passes multiply */
-                if (k == 0) break;
-                for (int i = 0; i < 4; ++i)
-                    for (int j = 0; j < 4; ++j)
-                        PA[4 * i + j] = Pn[4 * i] * A[j] + Pn[4 * i + 1] * A[4 + j] + Pn[4 * i + 2] * A[8 + j] + Pn[4 * i + 3] * A[12 + j];
-                double *Pk = Pm + 16 * k;
-                const double *Q = Qf + 16 * (k - 1);
-                /* P is symmetric (Q is): the upper triangle, mirrored */
-                for (int i = 0; i < 4; ++i)
-                    for (int j = i; j < 4; ++j)
-                        Pk[4 * i + j] = Pk[4 * j + i] = Q[4 * i + j] + A[i] * PA[j] + A[4 + i] * PA[4 + j] + A[8 + i] * PA[8 + j] + A[12 + i] * PA[12 + j] - M[i] * M[j] * Gi;
-            }
+            /* Gk holds the inverse pivots: the passes multiply */
+            for (int k = N - 1; k >= 0; --k)
+                if (!riccati_step(A, B, wu[k], Pm + 16 * (k + 1), k ? Qf + 16 * (k - 1) : NULL, Mk + 4 * k, &Gk[k],
+                                  k ? Pm + 16 * k : NULL)) { bad = 1; break; }
         }
         if (bad) { status = last_loose ? 3 : 2; break; }
 
