@@ -169,6 +169,20 @@ static inline __attribute__((always_inline)) int riccati_step(const double *A, c
     return 1;
 }
 
+/* Forward pass of a Riccati solve: u_k = -(g_k + M_k' x_k) Gi_k, x_{k+1} = A x_k + B u_k from x_0
+ * (written to X[0..3]; X holds N+1 states, U N controls). */
+static inline __attribute__((always_inline)) void riccati_forward(int N, const double *A, const double *B, const double *Mk,
+                                                                  const double *gk, const double *Gk, double *X, double *U) {
+    for (int k = 0; k < N; ++k) {
+        const double *x = X + 4 * k, *M = Mk + 4 * k;
+        double u = -(gk[k] + M[0] * x[0] + M[1] * x[1] + M[2] * x[2] + M[3] * x[3]) * Gk[k];
+        U[k] = u;
+        double *y = X + 4 * (k + 1);
+        for (int i = 0; i < 4; ++i)
+            y[i] = A[4 * i] * x[0] + A[4 * i + 1] * x[1] + A[4 * i + 2] * x[2] + A[4 * i + 3] * x[3] + B[i] * u;
+    }
+}
+
 /* Lagrangian dual bound g(lam) = min over (U, sigma, zeta) of the Lagrangian at multipliers lam,
  * a valid lower bound on the optimum for any lam >= 0 (weak duality). The multipliers are made
  * dual feasible first: a box row's lam is clipped to [0, rho] and its sigma >= 0 row takes
@@ -227,14 +241,7 @@ static double dual_bound(const prob_t *p, const double *L, double *wk) {
     }
     /* forward: the minimiser, then the Lagrangian evaluated there */
     memcpy(Xd, p->x0, 4 * sizeof(double));
-    for (int k = 0; k < N; ++k) {
-        const double *x = Xd + 4 * k, *M = Mk + 4 * k;
-        double u = -(gk[k] + M[0] * x[0] + M[1] * x[1] + M[2] * x[2] + M[3] * x[3]) * Gk[k];
-        Ud[k] = u;
-        double *y = Xd + 4 * (k + 1);
-        for (int i = 0; i < 4; ++i)
-            y[i] = A[4 * i] * x[0] + A[4 * i + 1] * x[1] + A[4 * i + 2] * x[2] + A[4 * i + 3] * x[3] + B[i] * u;
-    }
+    riccati_forward(N, A, B, Mk, gk, Gk, Xd, Ud);
     double f = cst;
     for (int k = 0; k <= N; ++k) {
         const double *x = Xd + 4 * k;
@@ -644,14 +651,7 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
             }
             /* forward pass */
             dX[0] = dX[1] = dX[2] = dX[3] = 0.0;
-            for (int k = 0; k < N; ++k) {
-                const double *dx = dX + 4 * k, *M = Mk + 4 * k;
-                double du = -(gk[k] + M[0] * dx[0] + M[1] * dx[1] + M[2] * dx[2] + M[3] * dx[3]) * Gk[k];
-                dU[k] = du;
-                double *dy = dX + 4 * (k + 1);
-                for (int i = 0; i < 4; ++i)
-                    dy[i] = A[4 * i] * dx[0] + A[4 * i + 1] * dx[1] + A[4 * i + 2] * dx[2] + A[4 * i + 3] * dx[3] + B[i] * du;
-            }
+            riccati_forward(N, A, B, Mk, gk, Gk, dX, dU);
             /* extras and row steps */
             double amax = 1.0;
             for (int k = 1; k <= N; ++k) {
