@@ -262,30 +262,37 @@ def _enumerated_optimum(planner, p: PlanningProblem):
     return min(r.objective for r in res if r.ok)
 
 
-def test_receding_horizon_branch_and_bound_shortcuts_keep_the_global_optimum(monkeypatch):
-    """Warm steps seed the incumbent at the previous crossing (a second warm-started solve after the
-    root) and reuse parents' relaxed solutions; both shortcuts run here, and every warm plan equals
-    the optimum over all crossing stages."""
-    pl = make_planner("mpc", CFG)
+@pytest.mark.parametrize("bnb", ["native", "python"])
+def test_receding_horizon_branch_and_bound_shortcuts_keep_the_global_optimum(monkeypatch, bnb):
+    """Warm steps seed the incumbent at the previous crossing and reuse parents' relaxed solutions;
+    both shortcuts run here (counted by the C implementation, or by wrapping the Python one), and
+    every warm plan equals the optimum over all crossing stages."""
+    pl = make_planner("mpc", CFG, bnb=bnb)
+    assert pl.bnb == bnb
     calls = {"reused": 0, "seeded": 0, "warm_solves": 0}
-    still, solve = pl._still_optimal, pl.ocp.solve
+    if bnb == "python":
+        still, solve = pl._still_optimal, pl.ocp.solve
 
-    def counting_still(*a):
-        ok = still(*a)
-        calls["reused"] += ok
-        return ok
+        def counting_still(*a):
+            ok = still(*a)
+            calls["reused"] += ok
+            return ok
 
-    def counting_solve(x0, bounds, lead, warm=None, *rest):
-        calls["warm_solves"] += warm is not None
-        return solve(x0, bounds, lead, warm, *rest)
+        def counting_solve(x0, bounds, lead, warm=None, *rest, **kw):
+            calls["warm_solves"] += warm is not None
+            return solve(x0, bounds, lead, warm, *rest, **kw)
 
-    monkeypatch.setattr(pl, "_still_optimal", counting_still)
-    monkeypatch.setattr(pl.ocp, "solve", counting_solve)
+        monkeypatch.setattr(pl, "_still_optimal", counting_still)
+        monkeypatch.setattr(pl.ocp, "solve", counting_solve)
     checked = 0
     for q in _receding_steps(pl, np.random.default_rng(5), 30, p_change=1.0, overspeed=True):
         calls["warm_solves"] = 0
         w = pl.plan(q)
-        calls["seeded"] += calls["warm_solves"] >= 2
+        if bnb == "native":
+            calls["reused"] += int(pl._bnb_out[7])
+            calls["seeded"] += int(pl._bnb_out[8])
+        else:
+            calls["seeded"] += calls["warm_solves"] >= 2   # the root and the seed at the previous K
         if w.status.solver_status != "optimal":
             continue  # a reduced exact penalty changes the objective's scale
         ref = _enumerated_optimum(pl, q)
@@ -327,25 +334,9 @@ def test_dual_bound_cutoff_is_a_valid_lower_bound():
     assert n_cut >= 10, n_cut
 
 
-class _FailAtFullPenalty:
-    """Wraps the native library: the solve of one bound pattern fails at the configured exact
-    penalty (as a start far beyond a bound sometimes does), so ConvexOcp takes its real
-    reduced-penalty path for it."""
-
-    def __init__(self, ocp, bounds: np.ndarray) -> None:
-        self._lib, self._ocp, self._bounds = ocp._lib, ocp, bounds
-
-    def __getattr__(self, name):
-        return getattr(self._lib, name)
-
-    def plx_solve(self, *args):
-        if self._ocp.scal[2] == self._ocp.rho and np.array_equal(self._ocp._bnd, self._bounds):
-            return 2
-        return self._lib.plx_solve(*args)
-
-
+@pytest.mark.parametrize("bnb", ["native", "python"])
 @pytest.mark.parametrize("which", ["best", "worst"])
-def test_a_crossing_solved_only_at_a_reduced_penalty_is_bounded_not_compared(monkeypatch, which):
+def test_a_crossing_solved_only_at_a_reduced_penalty_is_bounded_not_compared(which, bnb):
     """A P(K) solved only with a reduced exact penalty has an objective on another scale: the
     branch-and-bound uses it as a lower bound (and the same plan re-evaluated at rho as a
     candidate), so it never claims a wrong optimum; when that K is the optimum it says the plan is
@@ -354,7 +345,7 @@ def test_a_crossing_solved_only_at_a_reduced_penalty_is_bounded_not_compared(mon
     checked = {True: 0, False: 0}
     while sum(checked.values()) < 8:
         p, info = sample_problem(rng, CFG, p_change=1.0, overspeed=True)
-        pl = make_planner("mpc", CFG, warm_start=False)
+        pl = make_planner("mpc", CFG, warm_start=False, bnb=bnb)
         lim = pl._limits(p)
         if lim[3] == "none":
             continue
@@ -365,9 +356,11 @@ def test_a_crossing_solved_only_at_a_reduced_penalty_is_bounded_not_compared(mon
         f = np.array([r.objective for r in objs])
         ref = f.min()
         k0 = int(np.argmin(f) if which == "best" else np.argmax(f)) + 1
-        monkeypatch.setattr(pl.ocp, "_lib", _FailAtFullPenalty(pl.ocp, pl._bounds(lim, k0, k0)))
+        # fault injection: every solve of P(k0) fails at the configured exact penalty (as a start
+        # far beyond a bound sometimes does), so the C solver takes its real reduced-penalty path
+        pl._fail_k = k0
         plan = pl.plan(p)
-        monkeypatch.undo()
+        pl._fail_k = 0
         tol = 1e-7 * max(1.0, abs(ref))
         assert np.all(np.isfinite(plan.states)) and not plan.status.fallback_used
         assert plan.status.objective >= ref - tol, (plan.status.objective, ref)
@@ -408,3 +401,32 @@ def test_native_bookkeeping_equals_numpy():
         ref = pl._true_violation(p, X)
         pl._lib = lib
         assert pl._true_violation(p, X) == pytest.approx(ref, rel=1e-12, abs=1e-12)
+
+
+def test_native_branch_and_bound_equals_the_python_reference():
+    """plx_bnb (C) and MpcPlanner._solve (Python) make the same solves in the same order: the same
+    plans bit for bit, crossing stages, convex solves and IPM iterations, cold and warm, on both
+    samplers (the reference documents the algorithm; the C one saves the Python per solve)."""
+    native, ref = make_planner("mpc", CFG), make_planner("mpc", CFG, bnb="python")
+    if native.bnb != "native":
+        pytest.skip("no C compiler: only the Python branch-and-bound exists")
+    rng = np.random.default_rng(8)
+    n_multi = 0
+    for i in range(40):
+        p, _ = sample_problem(rng, CFG, p_change=1.0, overspeed=i % 2 == 1)
+        native.reset()
+        ref.reset()
+        plans = [(native.plan(p), ref.plan(p))]
+        if not plans[0][0].status.fallback_used:
+            q = next_step_problem(p, plans[0][0].states, CFG.t_d)
+            plans.append((native.plan(q), ref.plan(q)))
+        for a, b in plans:
+            sa, sb = a.status, b.status
+            assert np.array_equal(a.states, b.states) and np.array_equal(a.controls, b.controls), i
+            assert (sa.objective, sa.crossing_stage, sa.convex_solves, sa.iterations, sa.solver_status,
+                    sa.globally_optimal) == (sb.objective, sb.crossing_stage, sb.convex_solves, sb.iterations,
+                                             sb.solver_status, sb.globally_optimal), (i, sa, sb)
+            n_multi += sa.convex_solves >= 3
+    assert n_multi >= 10, n_multi
+    with pytest.raises(ValueError, match="bnb"):
+        make_planner("mpc", CFG, bnb="fortran")

@@ -789,3 +789,285 @@ double plx_true_violation(int N, const double *X, const double *box_lo, const do
     }
     return worst;
 }
+
+/* ------------------------------------------------------------------------------------------------
+ * One convex solve with its retries, and the branch-and-bound over the crossing stage.
+ *
+ * Both take a context of raw addresses built once by the caller (ctx[i], see CTX_* below), so a
+ * call passes a handful of integers (ctypes converts ~0.3 us per argument).
+ */
+enum { CTX_A, CTX_B, CTX_X0, CTX_WA, CTX_WJ, CTX_WU, CTX_WS, CTX_SCAL, CTX_BND, CTX_LEAD, CTX_U, CTX_E,
+       CTX_T, CTX_L, CTX_X, CTX_WORK, CTX_ACT, CTX_BASE, CTX_LIM, CTX_OPT, CTX_POOL, CTX_LEN };
+
+/* meta of one solve: [status, objective, objective at the configured penalty, penalty used,
+ * iterations (all attempts), stationarity, primal residual, max zeta, max sigma, mu, dual-bound
+ * evaluations, reserved] */
+#define META 12
+#define SAFE_STEP_FRACTION 0.99   /* fraction to the boundary of a retry (default 0.999) */
+
+typedef struct {
+    int N, max_iter, has_lead;
+    const double *A, *B, *x0, *wa, *wj, *wu, *ws, *scal, *lead;
+    double *work;
+    unsigned char *act;
+} ocp_t;
+
+static ocp_t ocp_from_ctx(void *const *ctx, int N, int max_iter, int has_lead) {
+    ocp_t o = {N, max_iter, has_lead, ctx[CTX_A], ctx[CTX_B], ctx[CTX_X0], ctx[CTX_WA], ctx[CTX_WJ], ctx[CTX_WU],
+               ctx[CTX_WS], ctx[CTX_SCAL], ctx[CTX_LEAD], ctx[CTX_WORK], ctx[CTX_ACT]};
+    return o;
+}
+
+/* Solve with bounds bnd; on an iteration limit or numerical failure retry cold, then cold with
+ * the safer fraction to the boundary, then (rare: multipliers near rho exhaust double precision
+ * on a start far beyond a bound) with the exact penalty divided by 100 down to 1e4; the caller
+ * sees the penalty used in meta[3]. fail_full: fault injection for tests (every attempt at the
+ * configured penalty fails). */
+static int convex_solve(const ocp_t *o, const double *bnd, int warm, double cutoff, int fail_full,
+                        double *U, double *E, double *T, double *L, double *X, double *meta) {
+    double sc[11], info[8] = {0};
+    memcpy(sc, o->scal, sizeof sc);
+    const double rho_cfg = sc[2];
+    double iters = 0.0;
+    sc[10] = cutoff;
+#define PLX_ATTEMPT(w) (fail_full && sc[2] == rho_cfg ? 2 : \
+    plx_solve(o->N, o->A, o->B, o->x0, o->wa, o->wj, o->wu, o->ws, sc, o->max_iter, bnd, o->has_lead, o->lead, \
+              (w), U, E, T, L, X, info, o->work, o->act))
+    int st = PLX_ATTEMPT(warm);
+    iters += info[1];
+    sc[10] = INFINITY;   /* a retry may change the penalty (another objective scale) */
+    if ((st == 1 || st == 2) && warm) { st = PLX_ATTEMPT(0); iters += info[1]; }
+    if (st == 1 || st == 2) { sc[9] = SAFE_STEP_FRACTION; st = PLX_ATTEMPT(0); iters += info[1]; }
+    while ((st == 1 || st == 2) && sc[2] > 1e4 * (1 + 1e-9)) {
+        sc[2] /= 100.0;
+        st = PLX_ATTEMPT(0);
+        iters += info[1];
+    }
+#undef PLX_ATTEMPT
+    double obj_full = info[0];
+    if (sc[2] < rho_cfg && (st == 0 || st == 3)) {
+        double viol = 0.0;
+        for (int k = 0; k < o->N; ++k)
+            for (int m = 0; m < NB; ++m) if (fabs(bnd[NB * k + m]) < BIG) viol += E[NE * k + m];
+        obj_full += (rho_cfg - sc[2]) * viol;
+    }
+    meta[0] = st; meta[1] = info[0]; meta[2] = obj_full; meta[3] = sc[2]; meta[4] = iters;
+    meta[5] = info[2]; meta[6] = info[3]; meta[7] = info[5]; meta[8] = info[6]; meta[9] = info[4];
+    meta[10] = info[7]; meta[11] = 0.0;
+    return st;
+}
+
+/* ConvexOcp.solve: bounds ctx[CTX_BND], iterate in/out ctx[CTX_U..CTX_X]; meta out (META). */
+int plx_convex(void *const *ctx, int N, int max_iter, int has_lead, int warm, double cutoff, int fail_full,
+               double *meta) {
+    ocp_t o = ocp_from_ctx(ctx, N, max_iter, has_lead);
+    return convex_solve(&o, ctx[CTX_BND], warm, cutoff, fail_full, ctx[CTX_U], ctx[CTX_E], ctx[CTX_T], ctx[CTX_L],
+                        ctx[CTX_X], meta);
+}
+
+/* A solution slot of the branch-and-bound: meta | U (N) | E (N NE) | T (N NR) | L (N NR) |
+ * X ((N+1) 4) | violation prefix sums (3 (N+1)). */
+static size_t slot_len(int N) { return META + (size_t)N * (1 + NE + 2 * NR) + (size_t)(N + 1) * 7; }
+static int max_slots(int N) { return 4 * (N + 1) + 8; }   /* >= 2 solves per node of a tree over N+1 leaves */
+
+/* Doubles of the pool plx_bnb needs: the shifted warm start and the slots. */
+long plx_pool_size(int N) { return (long)N * (1 + NE + 2 * NR) + (long)max_slots(N) * (long)slot_len(N); }
+
+typedef struct { double lb; int key, lo, hi, parent; double pviol; } bnb_node_t;
+
+typedef struct {
+    ocp_t o;
+    const double *base, *lim;
+    double *bnd, *warm0, *slots;
+    size_t sl;
+    int n_slots, n_solves, fail_k;
+    double iters;
+} bnb_t;
+
+static double *slot_at(const bnb_t *s, int i) { return s->slots + (size_t)i * s->sl; }
+#define SLOT_U(p) ((p) + META)
+#define SLOT_X(p, N) ((p) + META + (size_t)(N) * (1 + NE + 2 * NR))
+#define SLOT_SUMS(p, N) (SLOT_X(p, N) + 4 * ((N) + 1))
+
+/* Bounds of the relaxation R(lo, hi) (lo == hi: the exact P(K)); lim = [v before, v relaxed,
+ * v after (each capped at v_max), s_change, kind 0 none / 1 drop / 2 rise]. Stage k = row k-1:
+ * stages < lo before the change (drop: also s <= s_change), stages >= hi after it (rise: also
+ * s >= s_change), the rest relaxed. */
+static void bnb_bounds(const bnb_t *s, int lo, int hi) {
+    const int N = s->o.N, kind = (int)s->lim[4];
+    double *b = s->bnd;
+    memcpy(b, s->base, sizeof(double) * NB * (size_t)N);
+    for (int k = 1; k <= N; ++k) {
+        double *r = b + NB * (k - 1);
+        if (kind == 0) { r[0] = s->lim[0]; continue; }
+        r[0] = k < lo ? s->lim[0] : (k < hi ? s->lim[1] : s->lim[2]);
+        if (kind == 1 && k < lo) r[6] = s->lim[3];
+        if (kind == 2 && k >= hi) r[7] = s->lim[3];
+    }
+}
+
+/* Solve R(lo, hi) into a new slot (warm: from the shifted previous solution); -1: no slot left. */
+static int bnb_solve(bnb_t *s, int lo, int hi, int warm, double cutoff) {
+    if (s->n_slots >= max_slots(s->o.N)) return -1;
+    const int N = s->o.N;
+    int i = s->n_slots++;
+    double *p = slot_at(s, i);
+    double *U = SLOT_U(p), *E = U + N, *T = E + NE * N, *L = T + NR * N;
+    if (warm) memcpy(U, s->warm0, sizeof(double) * (size_t)N * (1 + NE + 2 * NR));
+    bnb_bounds(s, lo, hi);
+    convex_solve(&s->o, s->bnd, warm, cutoff, lo == hi && lo == s->fail_k, U, E, T, L, SLOT_X(p, N), p);
+    s->n_solves++;
+    s->iters += p[4];
+    return i;
+}
+
+static int slot_ok(const double *p) { return p[0] == 0.0 || p[0] == 3.0; }
+
+/* L1 speed/position-row violation of R(lo, hi) from the prefix sums (3 rows of N+1). */
+static double range_violation(const double *sums, int N, int lo, int hi) {
+    const double *b = sums, *r = sums + (N + 1), *a = sums + 2 * (N + 1);
+    return b[lo - 1] + r[hi - 1] - r[lo - 1] + a[N] - a[hi - 1];
+}
+
+static double bnb_tol(double rel, double best) { return isfinite(best) ? rel * (fabs(best) > 1.0 ? fabs(best) : 1.0) : 0.0; }
+
+/* Split [lo, hi] into [lo, split] and [split + 1, hi]: 0 at the relaxed crossing k, 1 bisect,
+ * 2 hybrid (at k, each side keeping at least a quarter of the range). */
+static int bnb_split(int rule, int k, int lo, int hi) {
+    if (rule == 0) return k < lo ? lo : (k > hi - 1 ? hi - 1 : k);
+    if (rule == 1) return (lo + hi - 1) / 2;
+    int q = (hi - lo + 1) / 4;
+    if (q < 1) q = 1;
+    int a = k > lo + q - 1 ? k : lo + q - 1;
+    return a < hi - q ? a : hi - q;
+}
+
+/*
+ * The global optimum over the crossing stage K = 1..N+1 (MpcPlanner's branch-and-bound, see
+ * mpc.py; plan-for-plan the same solves as its Python reference implementation).
+ * ctx[CTX_LIM] = [v before, v relaxed, v after, s_change, kind]; ctx[CTX_OPT] = [bnb_rel_tol,
+ * branching rule, s tolerance]; ctx[CTX_BASE] the box bounds (N x 8) without speed limit rows.
+ * pU..pL: the previous MPC step's solution (NULL: none), shifted here by one stage; k_prev: its
+ * crossing one stage earlier (0: none); root_cold: solve the root relaxation cold.
+ * out = [found, best slot, K (-1: no change), convex solves, IPM iterations, proven (no range
+ * solved only at a reduced penalty could be better), objective, parents reused, seeded].
+ * Returns 0, or -1 if the slot pool ran out (cannot happen with plx_pool_size).
+ */
+int plx_bnb(void *const *ctx, int N, int max_iter, int has_lead, const double *pU, const double *pE,
+            const double *pT, const double *pL, int k_prev, int root_cold, int fail_k, double *out) {
+    const double *opt = ctx[CTX_OPT];
+    bnb_t s = {ocp_from_ctx(ctx, N, max_iter, has_lead), ctx[CTX_BASE], ctx[CTX_LIM], ctx[CTX_BND], ctx[CTX_POOL],
+               (double *)ctx[CTX_POOL] + (size_t)N * (1 + NE + 2 * NR), slot_len(N), 0, 0, fail_k, 0.0};
+    const double rel = opt[0], stol = opt[2];
+    const int rule = (int)opt[1], kind = (int)s.lim[4];
+    const double rho = s.o.scal[2];
+    const int have_warm = pU != NULL;
+    if (have_warm) {
+        /* one stage earlier, the last stage repeated */
+        const double *src[4] = {pU, pE, pT, pL};
+        const int w[4] = {1, NE, NR, NR};
+        double *dst = s.warm0;
+        for (int q = 0; q < 4; ++q) {
+            memcpy(dst, src[q] + w[q], sizeof(double) * (size_t)w[q] * (N - 1));
+            memcpy(dst + (size_t)w[q] * (N - 1), src[q] + (size_t)w[q] * (N - 1), sizeof(double) * (size_t)w[q]);
+            dst += (size_t)w[q] * N;
+        }
+    }
+    for (int i = 0; i < 9; ++i) out[i] = 0.0;
+    int best = -1, k_best = -1, reused = 0, seeded = 0, exact = 1;
+    double best_obj = INFINITY;
+    if (kind == 0) {
+        best = bnb_solve(&s, 1, 1, have_warm, INFINITY);
+        best_obj = slot_at(&s, best)[1];
+    } else {
+        const int cap = 2 * (N + 1) + 4;
+        bnb_node_t nodes[cap];
+        double open_b[cap];
+        int nn = 0, nob = 0, counter = 1;
+        nodes[nn++] = (bnb_node_t){-INFINITY, 0, 1, N + 1, -1, 0.0};
+#define BNB_PUSH(lb_, lo_, hi_, par_, pv_) do { \
+            if (nn >= cap) return -1; \
+            nodes[nn++] = (bnb_node_t){(lb_), counter++, (lo_), (hi_), (par_), (pv_)}; } while (0)
+        while (nn) {
+            int j = 0;   /* best first: the smallest (lower bound, key) */
+            for (int i = 1; i < nn; ++i)
+                if (nodes[i].lb < nodes[j].lb || (nodes[i].lb == nodes[j].lb && nodes[i].key < nodes[j].key)) j = i;
+            bnb_node_t nd = nodes[j];
+            nodes[j] = nodes[--nn];
+            const int lo = nd.lo, hi = nd.hi;
+            double tl = bnb_tol(rel, best_obj);
+            if (nd.lb >= best_obj - tl) continue;
+            int r;
+            if (nd.parent >= 0 && slot_at(&s, nd.parent)[3] >= rho
+                && range_violation(SLOT_SUMS(slot_at(&s, nd.parent), N), N, lo, hi) - nd.pviol <= 1e-9) {
+                r = nd.parent;   /* the parent's relaxed solution is feasible here: optimal too */
+                reused++;
+            } else {
+                int ws = have_warm && (nd.key == 0 || (k_prev > 0 && lo <= k_prev && k_prev <= hi));
+                if (nd.key == 0 && root_cold) ws = 0;
+                r = bnb_solve(&s, lo, hi, ws, best_obj - tl);
+                if (r < 0) return -1;
+                if (slot_at(&s, r)[0] == 4.0) continue;   /* cut off */
+            }
+            const double *m = slot_at(&s, r);
+            const int ok = slot_ok(m);
+            if (ok && m[3] < rho) {
+                /* reduced penalty: a lower bound at rho; the same plan at rho a candidate for P(K) */
+                if (m[1] >= best_obj - tl) continue;
+                if (lo == hi) {
+                    if (m[2] < best_obj) { best = r; k_best = lo; best_obj = m[2]; }
+                    open_b[nob++] = m[1];
+                    continue;
+                }
+                int mid = (lo + hi) / 2;
+                double lb = nd.lb > m[1] ? nd.lb : m[1];
+                BNB_PUSH(lb, lo, mid, -1, 0.0);
+                BNB_PUSH(lb, mid + 1, hi, -1, 0.0);
+                continue;
+            }
+            if (!ok) {
+                if (lo == hi) continue;   /* this K could not be solved; others may */
+                int mid = (lo + hi) / 2;   /* cannot bound the range: split blindly */
+                BNB_PUSH(nd.lb, lo, mid, -1, 0.0);
+                BNB_PUSH(nd.lb, mid + 1, hi, -1, 0.0);
+                continue;
+            }
+            if (m[1] >= best_obj - tl) continue;
+            if (lo == hi) { best = r; k_best = lo; best_obj = m[1]; continue; }
+            double *sums = SLOT_SUMS(slot_at(&s, r), N);
+            int k = plx_violation_sums(N, SLOT_X(slot_at(&s, r), N), s.lim[0], s.lim[1], s.lim[2], s.lim[3], kind,
+                                       stol, sums);
+            k = k < lo ? lo : (k > hi ? hi : k);
+            double viol = range_violation(sums, N, lo, hi);
+            double extra = range_violation(sums, N, k, k) - viol;
+            if (extra <= 1e-9) { best = r; k_best = k; best_obj = m[1]; continue; }   /* relaxation attained */
+            if (best < 0) {
+                /* seed an incumbent: the previous crossing one stage earlier, warm; else the
+                 * relaxed solution's crossing, cold */
+                int ks = k, wss = 0;
+                if (k_prev > 0) { ks = k_prev < lo ? lo : (k_prev > hi ? hi : k_prev); wss = have_warm; }
+                int rk = bnb_solve(&s, ks, ks, wss, INFINITY);
+                if (rk < 0) return -1;
+                seeded++;
+                const double *mk = slot_at(&s, rk);
+                if (slot_ok(mk) && mk[3] >= rho && mk[1] < best_obj) { best = rk; k_best = ks; best_obj = mk[1]; }
+            }
+            int split = bnb_split(rule, k, lo, hi);
+            if (!(lo == split && lo == k_best)) BNB_PUSH(m[1], lo, split, r, viol);
+            if (!(split + 1 == hi && hi == k_best)) BNB_PUSH(m[1], split + 1, hi, r, viol);
+        }
+#undef BNB_PUSH
+        double tl = bnb_tol(rel, best_obj);
+        for (int i = 0; i < nob; ++i) if (open_b[i] < best_obj - tl) exact = 0;
+    }
+    out[0] = best >= 0;
+    out[1] = best;
+    out[2] = k_best;
+    out[3] = s.n_solves;
+    out[4] = s.iters;
+    out[5] = exact;
+    out[6] = best_obj;
+    out[7] = reused;
+    out[8] = seeded;
+    return 0;
+}

@@ -97,5 +97,12 @@ def load() -> ctypes.CDLL:
                                                ctypes.c_double, ctypes.c_int, ctypes.c_double]
             lib.plx_work_size.restype = ctypes.c_long
             lib.plx_work_size.argtypes = [ctypes.c_int]
+            ci, cd = ctypes.c_int, ctypes.c_double
+            lib.plx_convex.restype = ci
+            lib.plx_convex.argtypes = [vp, ci, ci, ci, ci, cd, ci, vp]
+            lib.plx_bnb.restype = ci
+            lib.plx_bnb.argtypes = [vp, ci, ci, ci, vp, vp, vp, vp, ci, ci, ci, vp]
+            lib.plx_pool_size.restype = ctypes.c_long
+            lib.plx_pool_size.argtypes = [ci]
             _LIB = lib
         return _LIB

@@ -34,7 +34,6 @@ N_EXTRA = 10           # extra variables per stage: 8 L1 slacks, zeta (distance)
 STATUS_TEXT = {0: "converged", 1: "iteration limit", 2: "numerical failure",
                3: "converged to 1e-6 (numerical limit)", 4: "cut off (optimum proven above the cutoff)"}
 CUT_OFF = 4            # status: stopped early, ``objective`` is a dual lower bound above the cutoff
-_SAFE_STEP_FRACTION = 0.99   # fraction to the boundary of a retry after a failed solve (default 0.999)
 
 
 @dataclasses.dataclass
@@ -124,29 +123,42 @@ class ConvexOcp:
         self._T = np.zeros(n * N_ROWS)
         self._L = np.zeros(n * N_ROWS)
         self._X = np.zeros((n + 1, 4))
-        self._info = np.zeros(8)   # obj, iters, stat, prim, mu, max_zeta, max_sigma, dual-bound evaluations
+        self._meta = np.zeros(12)  # see META in _ipm.c
         self._work = np.zeros(int(self._lib.plx_work_size(n)))
         self._act = np.zeros(n * N_ROWS, dtype=np.uint8)
-        # raw addresses, cached (the buffers live as long as self); void* arguments convert ~5 us
-        # faster per call than typed pointers
+        self._base = self.base_bounds()
+        self.lim = np.zeros(5)     # plx_bnb: v before, v relaxed, v after, s_change, kind
+        self.bnb_opt = np.zeros(3)  # plx_bnb: relative pruning tolerance, branching rule, s tolerance
+        self._pool: Optional[np.ndarray] = None   # plx_bnb's slots, allocated on first use (~2 MB)
+        # raw addresses, cached (the buffers live as long as self), in _ipm.c's CTX_* order; one
+        # void* argument instead of ~20 (ctypes converts each argument, ~0.3 us)
         ptr = lambda a: a.ctypes.data  # noqa: E731
-        self._args_static = [ptr(self._Am), ptr(self._Bv), ptr(self._x0), ptr(self.wa), ptr(self.wj),
-                             ptr(self.wu), ptr(self.ws), ptr(self.scal)]
-        self._p_bnd, self._p_lead = ptr(self._bnd), ptr(self._lead)
-        self._p_out = [ptr(self._U), ptr(self._E), ptr(self._T), ptr(self._L), ptr(self._X), ptr(self._info),
-                       ptr(self._work), ptr(self._act)]
+        self._ctx = np.array([ptr(a) for a in (self._Am, self._Bv, self._x0, self.wa, self.wj, self.wu, self.ws,
+                                                self.scal, self._bnd, self._lead, self._U, self._E, self._T, self._L,
+                                                self._X, self._work, self._act, self._base, self.lim, self.bnb_opt)]
+                             + [0], dtype=np.uint64)
+        self._p_ctx, self._p_meta = ptr(self._ctx), ptr(self._meta)
+
+    def pool(self) -> np.ndarray:
+        """plx_bnb's solution slots (allocated once, on first use)."""
+        if self._pool is None:
+            self._pool = np.zeros(int(self._lib.plx_pool_size(self.n)))
+            self._ctx[-1] = self._pool.ctypes.data
+        return self._pool
 
     def solve(self, x0: np.ndarray, bounds: np.ndarray, lead: Optional[np.ndarray],
-              warm: Optional[tuple] = None, cutoff: float = math.inf) -> ConvexResult:
+              warm: Optional[tuple] = None, cutoff: float = math.inf, _fail_full: bool = False) -> ConvexResult:
         """Solve for x0 (4,), bounds (N, 8) and lead (N, 2) [s, v] of stages 1..N (or None).
 
         ``cutoff``: the IPM may stop as soon as a Lagrangian dual bound proves the optimum to be
         above it (status ``CUT_OFF``, ``objective`` = that bound); a branch-and-bound passes its
-        incumbent. Only the ``ipm`` engine uses it.
+        incumbent. Only the ``ipm`` engine uses it. A failed solve is retried in C (cold, then
+        with a safer step, then with the exact penalty reduced: ``penalty`` says which; iterations
+        count every attempt). ``_fail_full``: fault injection for tests (every attempt at the
+        configured penalty fails).
         """
         if self.engine == "casadi":
             return self._solve_casadi(x0, bounds, lead)
-        self.scal[10] = cutoff
         self._x0[:] = x0
         if bounds is not self._bnd:   # a caller may fill ``bounds_buffer`` in place
             self._bnd[:] = bounds
@@ -155,42 +167,35 @@ class ConvexOcp:
             self._lead[:] = lead
         if warm is not None:
             self._U[:], self._E[:], self._T[:], self._L[:] = warm
-        st = self._lib.plx_solve(self.n, *self._args_static, self.max_iter, self._p_bnd, int(has_lead),
-                                 self._p_lead, int(warm is not None), *self._p_out)
-        rho = self.rho
-        self.scal[10] = math.inf  # retries below may change the penalty (another objective scale)
-        if st in (1, 2) and warm is not None:  # a misleading warm start: retry cold
-            st = self._lib.plx_solve(self.n, *self._args_static, self.max_iter, self._p_bnd, int(has_lead),
-                                     self._p_lead, 0, *self._p_out)
-        try:
-            if st in (1, 2):
-                # the default fraction to the boundary (0.999) saves ~10 % of the iterations but
-                # stalled once in 3000 scan instances; 0.99 then converges
-                self.scal[9] = _SAFE_STEP_FRACTION
-                st = self._lib.plx_solve(self.n, *self._args_static, self.max_iter, self._p_bnd, int(has_lead),
-                                         self._p_lead, 0, *self._p_out)
-            while st in (1, 2) and rho > 1e4 * (1 + 1e-9):
-                # Rare: multipliers near rho (an exact penalty of 1e8 on a start far beyond a bound)
-                # exhaust double precision. Retry with a smaller penalty; the caller reports it.
-                rho /= 100.0
-                self.scal[2] = rho
-                st = self._lib.plx_solve(self.n, *self._args_static, self.max_iter, self._p_bnd, int(has_lead),
-                                         self._p_lead, 0, *self._p_out)
-        finally:
-            self.scal[2] = self.rho
-            self.scal[9] = 0.0   # back to the solver's default
-        info = self._info
-        obj = float(info[0])
-        obj_full = obj
-        if rho < self.rho and st in (0, 3):
-            active = np.abs(bounds) < 1e19
-            obj_full = obj + (self.rho - rho) * float((self._E.reshape(self.n, N_EXTRA)[:, :8] * active).sum())
+        self._lib.plx_convex(self._p_ctx, self.n, self.max_iter, int(has_lead), int(warm is not None), cutoff,
+                             int(_fail_full), self._p_meta)
+        m = self._meta
+        st = int(m[0])
         # a cut-off solve is only a bound: no warm-start copies
         warm_out = None if st == CUT_OFF else (self._U.copy(), self._E.copy(), self._T.copy(), self._L.copy())
-        return ConvexResult(status=int(st), X=self._X.copy(), U=self._U.copy(), objective=obj, objective_full=obj_full,
-                            iterations=int(info[1]), stationarity=float(info[2]),
-                            primal_residual=float(info[3]), max_zeta=float(info[5]),
-                            max_sigma=float(info[6]), warm=warm_out, penalty=rho)
+        return ConvexResult(status=st, X=self._X.copy(), U=self._U.copy(), objective=float(m[1]),
+                            objective_full=float(m[2]), iterations=int(m[4]), stationarity=float(m[5]),
+                            primal_residual=float(m[6]), max_zeta=float(m[7]), max_sigma=float(m[8]),
+                            warm=warm_out, penalty=float(m[3]))
+
+    def slot_result(self, slot: int, objective: float) -> ConvexResult:
+        """The solution in plx_bnb's slot ``slot`` (copied out of the pool), reported with ``objective``."""
+        n = self.n
+        nw = n * (1 + N_EXTRA + 2 * N_ROWS)
+        sl = 12 + nw + 7 * (n + 1)
+        off = nw + slot * sl
+        seg = self._pool[off:off + sl].copy()
+        m = seg[:12]
+        U = seg[12:12 + n]
+        E = seg[12 + n:12 + n + n * N_EXTRA]
+        T = seg[12 + n * (1 + N_EXTRA):12 + n * (1 + N_EXTRA + N_ROWS)]
+        L = seg[12 + n * (1 + N_EXTRA + N_ROWS):12 + nw]
+        X = seg[12 + nw:12 + nw + 4 * (n + 1)].reshape(n + 1, 4)
+        st = int(m[0])
+        return ConvexResult(status=st, X=X, U=U, objective=objective, objective_full=float(m[2]),
+                            iterations=int(m[4]), stationarity=float(m[5]), primal_residual=float(m[6]),
+                            max_zeta=float(m[7]), max_sigma=float(m[8]),
+                            warm=None if st == CUT_OFF else (U, E, T, L), penalty=float(m[3]))
 
     # ------------------------------------------------------------------ casadi engine
     def _init_casadi(self) -> None:

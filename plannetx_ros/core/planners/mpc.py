@@ -48,8 +48,9 @@ from .fallback import braking_plan
 
 log = logging.getLogger(__name__)
 
-_V_TOL = 1e-6   # m/s: speed-limit feasibility tolerance when checking a relaxed solution
 _S_TOL = 1e-7   # m: position tolerance at the change (the closure s <= s_change)
+_BRANCHING = {"crossing": 0, "bisect": 1, "hybrid": 2}   # codes of plx_bnb's rule
+_KIND = {"none": 0, "drop": 1, "rise": 2}
 
 
 class MpcPlanner:
@@ -62,19 +63,24 @@ class MpcPlanner:
     ``branching`` how a range of crossing stages is split: 'hybrid' (default: at the relaxed
     solution's crossing, but each side keeps at least a quarter of the range), 'crossing' (at the
     relaxed crossing: on a closed-loop approach to a big limit drop the ranges then shrink by ~2
-    stages per level, measured max 672 IPM iterations per plan vs 425) or 'bisect'.
+    stages per level, measured max 672 IPM iterations per plan vs 425) or 'bisect'; ``bnb`` where
+    the branch-and-bound runs: 'native' (default with the ipm engine: in C, ``plx_bnb``) or
+    'python' (``_solve``, the reference: the same solves in the same order, tested equal plan for
+    plan; always used with the casadi engine and in local mode).
     """
 
     def __init__(self, cfg: OcpConfig, engine: str = "ipm", warm_start: bool = True, mode: str = "global",
                  exact_penalty: float = 1e8, tol: float = 1e-8, max_iter: int = 200,
                  bnb_rel_tol: float = 1e-9, local_steps: int = 2, name: str = "mpc",
-                 branching: str = "hybrid") -> None:
+                 branching: str = "hybrid", bnb: str = "native") -> None:
         if mode not in ("global", "local"):
             raise ValueError(f"mode must be one of 'global', 'local', got {mode!r}")
         if not 0 <= bnb_rel_tol < 1e-3:
             raise ValueError(f"bnb_rel_tol must be in [0, 1e-3), got {bnb_rel_tol}")
-        if branching not in ("crossing", "bisect", "hybrid"):
+        if branching not in _BRANCHING:
             raise ValueError(f"branching must be one of 'crossing', 'bisect', 'hybrid', got {branching!r}")
+        if bnb not in ("native", "python"):
+            raise ValueError(f"bnb must be one of 'native', 'python', got {bnb!r}")
         self.branching = branching
         self.name = name
         self.config = cfg
@@ -98,6 +104,15 @@ class MpcPlanner:
         self._lib = getattr(self.ocp, "_lib", None)
         if self._lib is not None:
             self._p_box_lo, self._p_box_hi = self._box_lo.ctypes.data, self._box_hi.ctypes.data
+        # the branch-and-bound in C (ipm engine; the same solves as ``_solve``, its reference)
+        self._native = bnb == "native" and self._lib is not None
+        self.bnb = "native" if self._native else "python"
+        if self._native:
+            self.ocp.bnb_opt[:] = (self.bnb_rel_tol, _BRANCHING[branching], _S_TOL)
+            self.ocp.pool()
+            self._bnb_out = np.zeros(9)   # see plx_bnb's ``out``
+            self._p_bnb_out = self._bnb_out.ctypes.data
+        self._fail_k = 0   # fault injection for tests: P(K) for this K fails at the configured penalty
         self._prev: Optional[tuple[ConvexResult, int, np.ndarray]] = None  # (result, K, x1 planned)
 
     # ------------------------------------------------------------------ public API
@@ -120,7 +135,8 @@ class MpcPlanner:
         problem.check_horizon(cfg.horizon)
         lead = None if problem.lead is None else np.ascontiguousarray(problem.lead[1:, :2])
         try:
-            best, k_best, n_solves, iters, exact = self._solve(problem, lead)
+            solve = self._solve_native if self._native and self.mode == "global" else self._solve
+            best, k_best, n_solves, iters, exact = solve(problem, lead)
         except Exception as exc:  # a bug or a native failure must never take the caller down
             log.exception("mpc solve raised")
             return self._fallback(problem, t0, f"solver raised {type(exc).__name__}: {exc}")
@@ -247,14 +263,21 @@ class MpcPlanner:
         extra = _range_violation(sums, k, k) - _range_violation(sums, lo, hi)
         return k, float(max(extra, 0.0)), sums
 
-    def _warm_for(self, problem: PlanningProblem) -> Optional[tuple]:
-        """The previous solution shifted by one stage, if it matches this problem's start."""
+    def _warm_source(self, problem: PlanningProblem) -> Optional[ConvexResult]:
+        """The previous solution, if this problem starts where it planned stage 1 (an MPC step)."""
         if self._prev is None:
             return None
         res, _, x1 = self._prev
         if float(np.max(np.abs(x1 - problem.x0))) > max(1e-2, 1e-3 * abs(x1[0])):
             # different start (not a shifted MPC step): a shifted guess would mislead; the IPM
             # still accepts it as a starting point, so keep it only if close.
+            return None
+        return res
+
+    def _warm_for(self, problem: PlanningProblem) -> Optional[tuple]:
+        """The previous solution shifted by one stage, if it matches this problem's start."""
+        res = self._warm_source(problem)
+        if res is None:
             return None
         U, E, T, L = res.warm
         # one stage earlier; the last stage repeated (flat per-stage blocks of 1, 10, 21, 21 values)
@@ -271,7 +294,8 @@ class MpcPlanner:
 
         def solve(lo: int, hi: int, ws=None, cutoff: float = math.inf) -> ConvexResult:
             nonlocal n_solves, iters
-            r = self.ocp.solve(x0, self._bounds(lim, lo, hi, bnd_buf), lead, ws, cutoff)
+            r = self.ocp.solve(x0, self._bounds(lim, lo, hi, bnd_buf), lead, ws, cutoff,
+                               _fail_full=lo == hi == self._fail_k)
             n_solves += 1
             iters += r.iterations
             return r
@@ -393,6 +417,36 @@ class MpcPlanner:
         # proven only if no crossing stage solved at a reduced penalty could still be better
         exact = all(b >= best_obj - self._tol(best_obj) for b in open_bounds)
         return best, k_best, n_solves, iters, exact
+
+    def _solve_native(self, problem: PlanningProblem, lead: Optional[np.ndarray]):
+        """``_solve`` (global mode) in C, ``plx_bnb``: the same solves in the same order, without
+        ~60 us of Python per convex solve."""
+        n = self.config.horizon
+        v1, v2, sc, kind = self._limits(problem)
+        vmax = self.config.v_max
+        ocp = self.ocp
+        ocp.lim[:] = (min(vmax, v1), min(vmax, max(v1, v2)), min(vmax, v2), 0.0 if kind == "none" else sc,
+                      _KIND[kind])
+        ocp._x0[:] = problem.x0
+        if lead is not None:
+            ocp._lead[:] = lead
+        prev = self._warm_source(problem) if self.warm_start else None
+        ptrs, k_prev, root_cold = (None, None, None, None), 0, 0
+        if prev is not None:
+            ptrs = tuple(a.ctypes.data for a in prev.warm)
+            kp = self._prev[1]
+            if kp > 0:
+                k_prev = max(kp - 1, 1) if kp <= n else n + 1
+            root_cold = int(prev.max_sigma > 1e-3)
+        rc = self._lib.plx_bnb(ocp._p_ctx, n, ocp.max_iter, int(lead is not None), *ptrs, k_prev, root_cold,
+                               self._fail_k, self._p_bnb_out)
+        out = self._bnb_out
+        if rc != 0:
+            raise RuntimeError("branch-and-bound ran out of solution slots")
+        if not out[0]:
+            return None, -1, int(out[3]), int(out[4]), True
+        best = ocp.slot_result(int(out[1]), float(out[6]))
+        return best, int(out[2]), int(out[3]), int(out[4]), bool(out[5])
 
     def _still_optimal(self, r: ConvexResult, viol: float, sums: np.ndarray, lo: int, hi: int) -> bool:
         """Whether the parent's relaxed solution r (speed/position-row violation ``viol`` in its own
