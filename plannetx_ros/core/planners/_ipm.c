@@ -984,10 +984,24 @@ int plx_bnb(void *const *ctx, int N, int max_iter, int has_lead, const double *p
         bnb_node_t nodes[cap];
         double open_b[cap];
         int nn = 0, nob = 0, counter = 1;
-        nodes[nn++] = (bnb_node_t){-INFINITY, 0, 1, N + 1, -1, 0.0};
 #define BNB_PUSH(lb_, lo_, hi_, par_, pv_) do { \
             if (nn >= cap) return -1; \
             nodes[nn++] = (bnb_node_t){(lb_), counter++, (lo_), (hi_), (par_), (pv_)}; } while (0)
+        int rooted = 1;
+        if (root_cold && k_prev > 0 && have_warm) {
+            /* after a plan that had to violate hard rows the root relaxation is slow and weak:
+             * start from the previous crossing, warm, and bound the crossings on either side */
+            int rk = bnb_solve(&s, k_prev, k_prev, 1, INFINITY);
+            if (rk < 0) return -1;
+            const double *mk = slot_at(&s, rk);
+            if (slot_ok(mk) && mk[3] >= rho) {
+                best = rk; k_best = k_prev; best_obj = mk[1];
+                rooted = 0;
+                if (k_prev > 1) BNB_PUSH(-INFINITY, 1, k_prev - 1, -1, 0.0);
+                if (k_prev < N + 1) BNB_PUSH(-INFINITY, k_prev + 1, N + 1, -1, 0.0);
+            }
+        }
+        if (rooted) nodes[nn++] = (bnb_node_t){-INFINITY, 0, 1, N + 1, -1, 0.0};
         while (nn) {
             int j = 0;   /* best first: the smallest (lower bound, key) */
             for (int i = 1; i < nn; ++i)

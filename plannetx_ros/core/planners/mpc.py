@@ -342,6 +342,19 @@ class MpcPlanner:
         open_bounds: list[float] = []   # lower bounds of crossing stages solved only at a reduced penalty
         parents: dict[int, tuple] = {}  # node key -> (parent's result, its violation, its violation sums)
         counter = 1
+        if root_cold and k_prev is not None:
+            # after a plan that had to violate hard rows the root relaxation is slow (cold: 12-20 IPM
+            # iterations) and weak: start from the previous crossing instead, warm, and bound the
+            # crossings on either side of it (measured on overspeed warm steps: IPM iterations per
+            # plan p95 45 -> 28; on the default sampler 15 -> 18)
+            rk = solve(k_prev, k_prev, warm)
+            if rk.ok and rk.penalty >= self.ocp.rho:
+                best, k_best, best_obj = rk, k_prev, rk.objective
+                heap = []
+                for a, b in ((1, k_prev - 1), (k_prev + 1, n + 1)):
+                    if a <= b:
+                        heap.append((-math.inf, counter, a, b))
+                        counter += 1
         # Warm-started from the previous step's shifted solution: the root relaxation and every range
         # that contains the previous crossing one stage earlier (where that solution is near-optimal;
         # measured with `bench branching`: closed-loop mean / p95 IPM iterations 88 / 270 -> 78 / 228
