@@ -21,7 +21,8 @@ from pathlib import Path
 log = logging.getLogger(__name__)
 
 _SOURCE = Path(__file__).with_name("_ipm.c")
-_FLAGS = ["-O3", "-march=native", "-fPIC", "-shared", "-std=c99", "-fno-math-errno"]
+_FLAGS = ["-O3", "-march=native", "-fPIC", "-shared", "-std=c99", "-fno-math-errno",
+          "-ffp-contract=fast"]   # FMA contraction (off under -std=c99): measured 4 % less C time
 _LOCK = threading.Lock()
 _LIB: ctypes.CDLL | None = None
 
