@@ -947,23 +947,25 @@ static int bnb_split(int rule, int k, int lo, int hi) {
  * mpc.py; plan-for-plan the same solves as its Python reference implementation).
  * ctx[CTX_LIM] = [v before, v relaxed, v after, s_change, kind]; ctx[CTX_OPT] = [bnb_rel_tol,
  * branching rule, s tolerance]; ctx[CTX_BASE] the box bounds (N x 8) without speed limit rows.
- * pU..pL: the previous MPC step's solution (NULL: none), shifted here by one stage; k_prev: its
- * crossing one stage earlier (0: none); root_cold: solve the root relaxation cold.
+ * warm: ctx[CTX_U..CTX_L] (contiguous) hold the previous MPC step's solution, shifted here by
+ * one stage; k_prev: its crossing one stage earlier (0: none); root_cold: solve the root
+ * relaxation cold.
  * out = [found, best slot, K (-1: no change), convex solves, IPM iterations, proven (no range
  * solved only at a reduced penalty could be better), objective, parents reused, seeded].
  * Returns 0, or -1 if the slot pool ran out (cannot happen with plx_pool_size).
  */
-int plx_bnb(void *const *ctx, int N, int max_iter, int has_lead, const double *pU, const double *pE,
-            const double *pT, const double *pL, int k_prev, int root_cold, int fail_k, double *out) {
+int plx_bnb(void *const *ctx, int N, int max_iter, int has_lead, int warm, int k_prev, int root_cold, int fail_k,
+            double *out) {
     const double *opt = ctx[CTX_OPT];
     bnb_t s = {ocp_from_ctx(ctx, N, max_iter, has_lead), ctx[CTX_BASE], ctx[CTX_LIM], ctx[CTX_BND], ctx[CTX_POOL],
                (double *)ctx[CTX_POOL] + (size_t)N * (1 + NE + 2 * NR), slot_len(N), 0, 0, fail_k, 0.0};
     const double rel = opt[0], stol = opt[2];
     const int rule = (int)opt[1], kind = (int)s.lim[4];
     const double rho = s.o.scal[2];
-    const int have_warm = pU != NULL;
+    const int have_warm = warm != 0;
     if (have_warm) {
         /* one stage earlier, the last stage repeated */
+        const double *pU = ctx[CTX_U], *pE = pU + N, *pT = pE + (size_t)NE * N, *pL = pT + (size_t)NR * N;
         const double *src[4] = {pU, pE, pT, pL};
         const int w[4] = {1, NE, NR, NR};
         double *dst = s.warm0;

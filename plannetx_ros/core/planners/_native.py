@@ -102,7 +102,7 @@ def load() -> ctypes.CDLL:
             lib.plx_convex.restype = ci
             lib.plx_convex.argtypes = [vp, ci, ci, ci, ci, cd, ci, vp]
             lib.plx_bnb.restype = ci
-            lib.plx_bnb.argtypes = [vp, ci, ci, ci, vp, vp, vp, vp, ci, ci, ci, vp]
+            lib.plx_bnb.argtypes = [vp, ci, ci, ci, ci, ci, ci, ci, vp]
             lib.plx_pool_size.restype = ctypes.c_long
             lib.plx_pool_size.argtypes = [ci]
             _LIB = lib

@@ -54,6 +54,7 @@ class ConvexResult:
     # the same plan's objective at the configured penalty (differs when ``penalty`` was reduced):
     # then ``objective`` is a lower bound on the optimum at the configured penalty, this an upper one
     objective_full: float = math.nan
+    warm_flat: Optional[np.ndarray] = None   # ``warm``'s arrays, contiguous (they are views of it)
 
     @property
     def ok(self) -> bool:
@@ -63,6 +64,12 @@ class ConvexResult:
     def cut_off(self) -> bool:
         """Stopped early: the optimum is proven above the requested cutoff (``objective`` is the bound)."""
         return self.status == CUT_OFF
+
+
+def _split_uetl(flat: np.ndarray, n: int) -> tuple:
+    """Views U (N), E (N * N_EXTRA), T, L (N * N_ROWS each) of one contiguous iterate."""
+    a, b, c = n, n * (1 + N_EXTRA), n * (1 + N_EXTRA + N_ROWS)
+    return flat[:a], flat[a:b], flat[b:c], flat[c:]
 
 
 class ConvexOcp:
@@ -118,10 +125,9 @@ class ConvexOcp:
         self._x0 = np.zeros(4)
         self._bnd = np.zeros((n, 8))
         self._lead = np.zeros((n, 2))
-        self._U = np.zeros(n)
-        self._E = np.zeros(n * N_EXTRA)
-        self._T = np.zeros(n * N_ROWS)
-        self._L = np.zeros(n * N_ROWS)
+        # the iterate U | E | T | L, contiguous (a warm start is one copy; plx_bnb reads it there)
+        self._uetl = np.zeros(n * (1 + N_EXTRA + 2 * N_ROWS))
+        self._U, self._E, self._T, self._L = _split_uetl(self._uetl, n)
         self._X = np.zeros((n + 1, 4))
         self._meta = np.zeros(12)  # see META in _ipm.c
         self._work = np.zeros(int(self._lib.plx_work_size(n)))
@@ -166,17 +172,25 @@ class ConvexOcp:
         if has_lead:
             self._lead[:] = lead
         if warm is not None:
-            self._U[:], self._E[:], self._T[:], self._L[:] = warm
+            self.set_warm(warm)
         self._lib.plx_convex(self._p_ctx, self.n, self.max_iter, int(has_lead), int(warm is not None), cutoff,
                              int(_fail_full), self._p_meta)
         m = self._meta
         st = int(m[0])
         # a cut-off solve is only a bound: no warm-start copies
-        warm_out = None if st == CUT_OFF else (self._U.copy(), self._E.copy(), self._T.copy(), self._L.copy())
+        flat = None if st == CUT_OFF else self._uetl.copy()
         return ConvexResult(status=st, X=self._X.copy(), U=self._U.copy(), objective=float(m[1]),
                             objective_full=float(m[2]), iterations=int(m[4]), stationarity=float(m[5]),
                             primal_residual=float(m[6]), max_zeta=float(m[7]), max_sigma=float(m[8]),
-                            warm=warm_out, penalty=float(m[3]))
+                            warm=None if flat is None else _split_uetl(flat, self.n), penalty=float(m[3]),
+                            warm_flat=flat)
+
+    def set_warm(self, warm: tuple, flat: Optional[np.ndarray] = None) -> None:
+        """Load a warm start (U, E, T, L) into the solver's iterate (``flat``: the same, contiguous)."""
+        if flat is not None:
+            self._uetl[:] = flat
+        else:
+            self._U[:], self._E[:], self._T[:], self._L[:] = warm
 
     def slot_result(self, slot: int, objective: float) -> ConvexResult:
         """The solution in plx_bnb's slot ``slot`` (copied out of the pool), reported with ``objective``."""
@@ -185,17 +199,14 @@ class ConvexOcp:
         sl = 12 + nw + 7 * (n + 1)
         off = nw + slot * sl
         seg = self._pool[off:off + sl].copy()
-        m = seg[:12]
-        U = seg[12:12 + n]
-        E = seg[12 + n:12 + n + n * N_EXTRA]
-        T = seg[12 + n * (1 + N_EXTRA):12 + n * (1 + N_EXTRA + N_ROWS)]
-        L = seg[12 + n * (1 + N_EXTRA + N_ROWS):12 + nw]
+        flat = seg[12:12 + nw]
+        warm = _split_uetl(flat, n)
         X = seg[12 + nw:12 + nw + 4 * (n + 1)].reshape(n + 1, 4)
-        st = int(m[0])
-        return ConvexResult(status=st, X=X, U=U, objective=objective, objective_full=float(m[2]),
-                            iterations=int(m[4]), stationarity=float(m[5]), primal_residual=float(m[6]),
-                            max_zeta=float(m[7]), max_sigma=float(m[8]),
-                            warm=None if st == CUT_OFF else (U, E, T, L), penalty=float(m[3]))
+        st, _, obj_full, pen, iters, stat, prim, mz, ms = seg[:9].tolist()   # META order
+        cut = st == CUT_OFF
+        return ConvexResult(status=int(st), X=X, U=warm[0], objective=objective, objective_full=obj_full,
+                            iterations=int(iters), stationarity=stat, primal_residual=prim, max_zeta=mz,
+                            max_sigma=ms, warm=None if cut else warm, penalty=pen, warm_flat=None if cut else flat)
 
     # ------------------------------------------------------------------ casadi engine
     def _init_casadi(self) -> None:

@@ -113,7 +113,7 @@ class MpcPlanner:
             self._bnb_out = np.zeros(9)   # see plx_bnb's ``out``
             self._p_bnb_out = self._bnb_out.ctypes.data
         self._fail_k = 0   # fault injection for tests: P(K) for this K fails at the configured penalty
-        self._prev: Optional[tuple[ConvexResult, int, np.ndarray]] = None  # (result, K, x1 planned)
+        self._prev: Optional[tuple[ConvexResult, int, list]] = None  # (result, K, x1 planned as floats)
 
     # ------------------------------------------------------------------ public API
     def reset(self) -> None:
@@ -168,7 +168,7 @@ class MpcPlanner:
             solver_status = "reduced_penalty"
         if not exact and self.mode == "local":
             msgs.append("local mode: not proven globally optimal")
-        self._prev = (best, k_best, X[1].copy()) if self.warm_start else None
+        self._prev = (best, k_best, X[1].tolist()) if self.warm_start else None
         status = PlanStatus(planner=self.name, success=success, solver_status=solver_status,
                             solve_time_s=time.perf_counter() - t0, iterations=iters, fallback_used=False,
                             message="; ".join(msgs) or "ok", objective=best.objective,
@@ -268,7 +268,8 @@ class MpcPlanner:
         if self._prev is None:
             return None
         res, _, x1 = self._prev
-        if float(np.max(np.abs(x1 - problem.x0))) > max(1e-2, 1e-3 * abs(x1[0])):
+        s, v, a, j = problem.x0.tolist()   # floats: ~10x cheaper than numpy on 4 values
+        if max(abs(x1[0] - s), abs(x1[1] - v), abs(x1[2] - a), abs(x1[3] - j)) > max(1e-2, 1e-3 * abs(x1[0])):
             # different start (not a shifted MPC step): a shifted guess would mislead; the IPM
             # still accepts it as a starting point, so keep it only if close.
             return None
@@ -444,15 +445,15 @@ class MpcPlanner:
         if lead is not None:
             ocp._lead[:] = lead
         prev = self._warm_source(problem) if self.warm_start else None
-        ptrs, k_prev, root_cold = (None, None, None, None), 0, 0
+        k_prev, root_cold = 0, 0
         if prev is not None:
-            ptrs = tuple(a.ctypes.data for a in prev.warm)
+            ocp.set_warm(prev.warm, prev.warm_flat)   # plx_bnb shifts it by one stage
             kp = self._prev[1]
             if kp > 0:
                 k_prev = max(kp - 1, 1) if kp <= n else n + 1
             root_cold = int(prev.max_sigma > 1e-3)
-        rc = self._lib.plx_bnb(ocp._p_ctx, n, ocp.max_iter, int(lead is not None), *ptrs, k_prev, root_cold,
-                               self._fail_k, self._p_bnb_out)
+        rc = self._lib.plx_bnb(ocp._p_ctx, n, ocp.max_iter, int(lead is not None), int(prev is not None), k_prev,
+                               root_cold, self._fail_k, self._p_bnb_out)
         out = self._bnb_out
         if rc != 0:
             raise RuntimeError("branch-and-bound ran out of solution slots")
