@@ -153,12 +153,14 @@ class ConvexOcp:
         return self._pool
 
     def solve(self, x0: np.ndarray, bounds: np.ndarray, lead: Optional[np.ndarray],
-              warm: Optional[tuple] = None, cutoff: float = math.inf, _fail_full: bool = False) -> ConvexResult:
+              warm: Optional[tuple] = None, cutoff: float = math.inf, primal: Optional[np.ndarray] = None,
+              _fail_full: bool = False) -> ConvexResult:
         """Solve for x0 (4,), bounds (N, 8) and lead (N, 2) [s, v] of stages 1..N (or None).
 
         ``cutoff``: the IPM may stop as soon as a Lagrangian dual bound proves the optimum to be
         above it (status ``CUT_OFF``, ``objective`` = that bound); a branch-and-bound passes its
-        incumbent. Only the ``ipm`` engine uses it. A failed solve is retried in C (cold, then
+        incumbent. ``primal`` (N,): without ``warm``, start from these controls (slacks and
+        multipliers cold). Only the ``ipm`` engine uses these two. A failed solve is retried in C (cold, then
         with a safer step, then with the exact penalty reduced: ``penalty`` says which; iterations
         count every attempt). ``_fail_full``: fault injection for tests (every attempt at the
         configured penalty fails).
@@ -171,9 +173,14 @@ class ConvexOcp:
         has_lead = lead is not None
         if has_lead:
             self._lead[:] = lead
+        start = 0
         if warm is not None:
             self.set_warm(warm)
-        self._lib.plx_convex(self._p_ctx, self.n, self.max_iter, int(has_lead), int(warm is not None), cutoff,
+            start = 1
+        elif primal is not None:
+            self._U[:] = primal
+            start = 2
+        self._lib.plx_convex(self._p_ctx, self.n, self.max_iter, int(has_lead), start, cutoff,
                              int(_fail_full), self._p_meta)
         m = self._meta
         st = int(m[0])
