@@ -430,3 +430,22 @@ def test_native_branch_and_bound_equals_the_python_reference():
     assert n_multi >= 10, n_multi
     with pytest.raises(ValueError, match="bnb"):
         make_planner("mpc", CFG, bnb="fortran")
+
+
+@pytest.mark.parametrize("bnb", ["native", "python"])
+def test_bench_mpc_command_reports_both_starts(tmp_path, bnb):
+    """`plannetx-ros bench mpc` end to end on a few instances (real solves): the JSON names the
+    branch-and-bound used and has ordered quantiles, iterations and no failures."""
+    import json
+
+    from plannetx_ros.cli import main
+
+    out = tmp_path / "bench.json"
+    assert main(["bench", "mpc", "--instances", "4", "--repeats", "2", "--overspeed", "--bnb", bnb,
+                 "--json", str(out)]) == 0
+    res = json.loads(out.read_text())["summary"]
+    assert res["bnb"] == bnb and res["overspeed"] and res["instances"] == 4
+    for key in ("cold", "warm"):
+        q = res[key]
+        assert 0.0 < q["median_ms"] <= q["p95_ms"] <= q["max_ms"], q
+    assert res["failures"] == {"cold": 0, "warm": 0}

@@ -25,6 +25,8 @@ def register(p: argparse.ArgumentParser) -> None:
     m.add_argument("--seed", type=int, default=0, help="instance seed (default 0)")
     m.add_argument("--planner", default="mpc", help="registered MPC backend to time (default mpc)")
     m.add_argument("--mode", choices=["global", "local"], default="global", help="mpc mode (default global)")
+    m.add_argument("--bnb", choices=["native", "python"], default="native",
+                   help="where the mpc branch-and-bound runs: C (default) or its Python reference (same solves)")
     m.add_argument("--config", default=None, help="OcpConfig YAML (default: built-in defaults = params/ocp.yaml)")
     m.add_argument("--overspeed", action="store_true",
                    help="draw the initial speed up to v_max regardless of the current limit (harder instances)")
@@ -55,7 +57,7 @@ def run_mpc(args: argparse.Namespace) -> int:
     if args.instances < 1 or args.repeats < 1:
         raise ValueError("--instances and --repeats must be >= 1")
     cfg = OcpConfig.from_yaml(args.config) if args.config else OcpConfig()
-    kwargs = {"mode": args.mode} if args.planner.startswith("mpc") else {}
+    kwargs = {"mode": args.mode, "bnb": args.bnb} if args.planner.startswith("mpc") else {}
     planner = make_planner(args.planner, cfg, **kwargs)
     rng = np.random.default_rng(args.seed)
     rows = []
@@ -101,7 +103,7 @@ def run_mpc(args: argparse.Namespace) -> int:
     change = np.array([r["change"] for r in rows])
     result = {
         "date": _dt.date.today().isoformat(), "machine": platform.processor() or platform.machine(),
-        "planner": args.planner, "mode": args.mode, "overspeed": args.overspeed, "instances": len(rows), "drawn": drawn,
+        "planner": args.planner, "mode": args.mode, "bnb": args.bnb, "overspeed": args.overspeed, "instances": len(rows), "drawn": drawn,
         "rejected_crash": drawn - len(rows), "repeats": args.repeats, "seed": args.seed,
         "cold": _quantiles(cold), "warm": _quantiles(warm),
         "cold_change": _quantiles(cold[change]) if change.any() else None,
@@ -115,7 +117,7 @@ def run_mpc(args: argparse.Namespace) -> int:
         "failures": {"cold": int(sum(r["cold_fail"] for r in rows)), "warm": int(sum(r["warm_fail"] for r in rows))},
         "wall_s": time.perf_counter() - t_start, "machine_speed": speed,
     }
-    print(f"planner {args.planner} ({args.mode}), {len(rows)} crash-free instances "
+    print(f"planner {args.planner} ({args.mode}, bnb {args.bnb}), {len(rows)} crash-free instances "
           f"({drawn - len(rows)} of {drawn} drawn rejected), min of {args.repeats} solves each")
     print(f"{'':22s} {'median ms':>10s} {'p95 ms':>10s} {'max ms':>10s}")
     for key, label in (("cold", "cold (all)"), ("warm", "warm (all)"), ("cold_change", "cold (limit change)"),
