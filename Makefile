@@ -24,6 +24,7 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/plannetx-ros bench mpc --instances 200
+	$(VENV)/bin/plannetx-ros bench mpc --instances 200 --overspeed
 
 clean:
 	rm -rf $(VENV) .pytest_cache
