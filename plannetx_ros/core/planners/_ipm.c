@@ -1074,9 +1074,15 @@ int plx_bnb(void *const *ctx, int N, int max_iter, int has_lead, int warm, int k
                 const double *mk = slot_at(&s, rk);
                 if (slot_ok(mk) && mk[3] >= rho && mk[1] < best_obj) { best = rk; k_best = ks; best_obj = mk[1]; }
             }
-            int split = bnb_split(rule, k, lo, hi);
-            if (!(lo == split && lo == k_best)) BNB_PUSH(m[1], lo, split, r, viol);
-            if (!(split + 1 == hi && hi == k_best)) BNB_PUSH(m[1], split + 1, hi, r, viol);
+            if (lo <= k_best && k_best <= hi) {
+                /* the incumbent's crossing is solved exactly: split around it */
+                if (lo <= k_best - 1) BNB_PUSH(m[1], lo, k_best - 1, r, viol);
+                if (k_best + 1 <= hi) BNB_PUSH(m[1], k_best + 1, hi, r, viol);
+            } else {
+                int split = bnb_split(rule, k, lo, hi);
+                BNB_PUSH(m[1], lo, split, r, viol);
+                BNB_PUSH(m[1], split + 1, hi, r, viol);
+            }
         }
 #undef BNB_PUSH
         double tl = bnb_tol(rel, best_obj);
