@@ -16,9 +16,12 @@ relaxes the stages in between to v <= max(v_max_1, v_max_2) without s-rows; it c
 P(K) with lo <= K <= hi, so its optimum is a lower bound for the whole range. If the relaxed
 solution is itself feasible for some P(K) in the range, it is optimal for the range; otherwise
 the range is split at the relaxed solution's own crossing stage (kept at least a quarter of the
-range from either end, so the depth stays logarithmic). Best-first with the incumbent
-seeded from the previous MPC step's K (shifted by one stage) or from the root relaxation's
-crossing. Every convex solve is a Riccati interior-point solve converged to 1e-8 (KKT); with an
+range from either end, so the depth stays logarithmic), or around the incumbent's K when the
+range contains it (that P(K) is solved). Best-first with the incumbent seeded from the previous
+MPC step's K (shifted by one stage) or from the root relaxation's crossing; after a plan that
+had to violate hard rows the search starts at the previous K instead of the root relaxation. A
+cold convex solve starts from the incumbent's controls. The loop runs in C (``plx_bnb``);
+``_solve`` is its Python reference (the same solves in the same order). Every convex solve is a Riccati interior-point solve converged to 1e-8 (KKT); with an
 incumbent, a solve stops as soon as a Lagrangian dual bound proves its optimum above it (a valid
 lower bound at every iterate, ``ConvexOcp.solve(cutoff=...)``). A convex solve that succeeds only
 with a reduced exact penalty (a start far beyond a bound) is used as a lower bound, never compared
