@@ -21,13 +21,14 @@ range contains it (that P(K) is solved). Best-first with the incumbent seeded fr
 MPC step's K (shifted by one stage) or from the root relaxation's crossing; after a plan that
 had to violate hard rows the search starts at the previous K instead of the root relaxation. A
 cold convex solve starts from the incumbent's controls. The loop runs in C (``plx_bnb``);
-``_solve`` is its Python reference (the same solves in the same order). Every convex solve is a Riccati interior-point solve converged to 1e-8 (KKT); with an
-incumbent, a solve stops as soon as a Lagrangian dual bound proves its optimum above it (a valid
-lower bound at every iterate, ``ConvexOcp.solve(cutoff=...)``). A convex solve that succeeds only
-with a reduced exact penalty (a start far beyond a bound) is used as a lower bound, never compared
-on the wrong scale; if that leaves a crossing stage open, the status says the plan is not proven.
-The result is the global optimum up to the pruning tolerance ``bnb_rel_tol`` (default 1e-9
-relative on the objective).
+``_solve`` is its Python reference (the same solves in the same order). Every convex solve is a
+Riccati interior-point solve converged to 1e-8 (KKT); with an incumbent, a solve stops as soon
+as a Lagrangian dual bound proves its optimum above it (a valid lower bound at every iterate,
+``ConvexOcp.solve(cutoff=...)``). A convex solve that succeeds only with a reduced exact penalty
+(a start far beyond a bound) is used as a lower bound, never compared on the wrong scale; if
+that leaves a crossing stage open, the status says the plan is not proven. The result is the
+global optimum up to the pruning tolerance ``bnb_rel_tol`` (default 1e-9 relative on the
+objective).
 
 Optional ``mode="local"`` (not globally optimal; its status says so): a single convex solve of
 P(K) for the seeded K, refined by at most ``local_steps`` neighbouring K.
