@@ -334,14 +334,7 @@ class MpcPlanner:
                             best, k_best, best_obj = r, k, r.objective
             return best, k_best, n_solves, iters, False
 
-        # the previous plan's crossing one stage earlier (None outside a receding-horizon loop)
-        k_prev = None
-        if warm is not None and self._prev is not None and self._prev[1] > 0:
-            k_prev = max(self._prev[1] - 1, 1) if self._prev[1] <= n else n + 1
-        # A previous plan that had to violate hard rows (a start above the speed limit) is a poor
-        # start for the root relaxation, whose speed rows are relaxed: solve the root cold then
-        # (measured, overspeed warm steps: IPM iterations p95 73 -> 63; no change on the others).
-        root_cold = warm is not None and self._prev is not None and self._prev[0].max_sigma > 1e-3
+        k_prev, root_cold = self._previous_step(warm is not None)
         # best-first branch-and-bound over K in [1, N+1]
         heap: list[tuple[float, int, int, int]] = [(-math.inf, 0, 1, n + 1)]
         open_bounds: list[float] = []   # lower bounds of crossing stages solved only at a reduced penalty
@@ -443,34 +436,37 @@ class MpcPlanner:
         exact = all(b >= best_obj - self._tol(best_obj) for b in open_bounds)
         return best, k_best, n_solves, iters, exact
 
+    def _previous_step(self, warm: bool) -> tuple[Optional[int], bool]:
+        """(the previous plan's crossing one stage earlier, whether that plan violated hard rows);
+        (None, False) outside a receding-horizon loop (no usable warm start).
+
+        A previous plan that had to violate hard rows (a start above the speed limit) is a poor
+        start for the root relaxation, whose speed rows are relaxed: the root is then solved cold,
+        or skipped when there is a previous crossing (measured, overspeed warm steps: IPM
+        iterations p95 73 -> 63 for the cold root, 45 -> 28 for the skip)."""
+        if not warm or self._prev is None:
+            return None, False
+        kp = self._prev[1]
+        k_prev = (max(kp - 1, 1) if kp <= self.config.horizon else self.config.horizon + 1) if kp > 0 else None
+        return k_prev, self._prev[0].max_sigma > 1e-3
+
     def _solve_native(self, problem: PlanningProblem, lead: Optional[np.ndarray]):
         """``_solve`` (global mode) in C, ``plx_bnb``: the same solves in the same order, without
         ~60 us of Python per convex solve."""
         n = self.config.horizon
         v1, v2, sc, kind = self._limits(problem)
         vmax = self.config.v_max
-        ocp = self.ocp
-        ocp.lim[:] = (min(vmax, v1), min(vmax, max(v1, v2)), min(vmax, v2), 0.0 if kind == "none" else sc,
-                      _KIND[kind])
-        ocp._x0[:] = problem.x0
-        if lead is not None:
-            ocp._lead[:] = lead
+        lim = (min(vmax, v1), min(vmax, max(v1, v2)), min(vmax, v2), 0.0 if kind == "none" else sc, _KIND[kind])
         prev = self._warm_source(problem) if self.warm_start else None
-        k_prev, root_cold = 0, 0
-        if prev is not None:
-            ocp.set_warm(prev.warm, prev.warm_flat)   # plx_bnb shifts it by one stage
-            kp = self._prev[1]
-            if kp > 0:
-                k_prev = max(kp - 1, 1) if kp <= n else n + 1
-            root_cold = int(prev.max_sigma > 1e-3)
-        rc = self._lib.plx_bnb(ocp._p_ctx, n, ocp.max_iter, int(lead is not None), int(prev is not None), k_prev,
-                               root_cold, self._fail_k, self._p_bnb_out)
+        k_prev, root_cold = self._previous_step(prev is not None)
+        rc = self.ocp.branch_and_bound(problem.x0, lead, lim, prev, k_prev or 0, int(root_cold), self._fail_k,
+                                       self._p_bnb_out)
         out = self._bnb_out
         if rc != 0:
             raise RuntimeError("branch-and-bound ran out of solution slots")
         if not out[0]:
             return None, -1, int(out[3]), int(out[4]), True
-        best = ocp.slot_result(int(out[1]), float(out[6]))
+        best = self.ocp.slot_result(int(out[1]), float(out[6]))
         return best, int(out[2]), int(out[3]), int(out[4]), bool(out[5])
 
     def _still_optimal(self, r: ConvexResult, viol: float, sums: np.ndarray, lo: int, hi: int) -> bool:
