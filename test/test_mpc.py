@@ -449,3 +449,29 @@ def test_bench_mpc_command_reports_both_starts(tmp_path, bnb):
         q = res[key]
         assert 0.0 < q["median_ms"] <= q["p95_ms"] <= q["max_ms"], q
     assert res["failures"] == {"cold": 0, "warm": 0}
+
+
+@pytest.mark.parametrize("horizon", [6, 45])
+def test_native_branch_and_bound_sizes_its_workspace_by_the_horizon(horizon):
+    """plx_bnb's node list and solution slots scale with N: other horizons give the same plans as
+    the Python reference (cold and warm, limit changes and starts above the limit)."""
+    import dataclasses
+
+    cfg = dataclasses.replace(CFG, horizon=horizon)
+    native, ref = make_planner("mpc", cfg), make_planner("mpc", cfg, bnb="python")
+    if native.bnb != "native":
+        pytest.skip("no C compiler: only the Python branch-and-bound exists")
+    rng = np.random.default_rng(horizon)
+    for i in range(12):
+        p, _ = sample_problem(rng, cfg, p_change=1.0, overspeed=i % 2 == 1)
+        native.reset()
+        ref.reset()
+        a, b = native.plan(p), ref.plan(p)
+        pairs = [(a, b)]
+        if not a.status.fallback_used:
+            q = next_step_problem(p, a.states, cfg.t_d)
+            pairs.append((native.plan(q), ref.plan(q)))
+        for x, y in pairs:
+            assert x.states.shape == (horizon + 1, 4) and np.array_equal(x.states, y.states), i
+            assert (x.status.crossing_stage, x.status.convex_solves, x.status.iterations) == \
+                (y.status.crossing_stage, y.status.convex_solves, y.status.iterations), (i, x.status, y.status)
