@@ -34,6 +34,7 @@ N_EXTRA = 10           # extra variables per stage: 8 L1 slacks, zeta (distance)
 STATUS_TEXT = {0: "converged", 1: "iteration limit", 2: "numerical failure",
                3: "converged to 1e-6 (numerical limit)", 4: "cut off (optimum proven above the cutoff)"}
 CUT_OFF = 4            # status: stopped early, ``objective`` is a dual lower bound above the cutoff
+_META = 12             # doubles of a solve's meta record (META in _ipm.c)
 
 
 @dataclasses.dataclass
@@ -64,6 +65,17 @@ class ConvexResult:
     def cut_off(self) -> bool:
         """Stopped early: the optimum is proven above the requested cutoff (``objective`` is the bound)."""
         return self.status == CUT_OFF
+
+
+def _result(meta: np.ndarray, X: np.ndarray, flat: np.ndarray, n: int, objective: float) -> ConvexResult:
+    """A ConvexResult from the C solver's meta (``META`` in _ipm.c), states X (N+1, 4) and the
+    iterate ``flat`` (U | E | T | L, not shared); a cut-off solve is only a bound: no warm start."""
+    st, _, obj_full, pen, iters, stat, prim, mz, ms = meta[:9].tolist()
+    warm = _split_uetl(flat, n)
+    cut = st == CUT_OFF
+    return ConvexResult(status=int(st), X=X, U=warm[0], objective=objective, objective_full=obj_full,
+                        iterations=int(iters), stationarity=stat, primal_residual=prim, max_zeta=mz,
+                        max_sigma=ms, warm=None if cut else warm, penalty=pen, warm_flat=None if cut else flat)
 
 
 def _split_uetl(flat: np.ndarray, n: int) -> tuple:
@@ -129,7 +141,7 @@ class ConvexOcp:
         self._uetl = np.zeros(n * (1 + N_EXTRA + 2 * N_ROWS))
         self._U, self._E, self._T, self._L = _split_uetl(self._uetl, n)
         self._X = np.zeros((n + 1, 4))
-        self._meta = np.zeros(12)  # see META in _ipm.c
+        self._meta = np.zeros(_META)
         self._work = np.zeros(int(self._lib.plx_work_size(n)))
         self._act = np.zeros(n * N_ROWS, dtype=np.uint8)
         self._base = self.base_bounds()
@@ -182,15 +194,7 @@ class ConvexOcp:
             start = 2
         self._lib.plx_convex(self._p_ctx, self.n, self.max_iter, int(has_lead), start, cutoff,
                              int(_fail_full), self._p_meta)
-        m = self._meta
-        st = int(m[0])
-        # a cut-off solve is only a bound: no warm-start copies
-        flat = None if st == CUT_OFF else self._uetl.copy()
-        return ConvexResult(status=st, X=self._X.copy(), U=self._U.copy(), objective=float(m[1]),
-                            objective_full=float(m[2]), iterations=int(m[4]), stationarity=float(m[5]),
-                            primal_residual=float(m[6]), max_zeta=float(m[7]), max_sigma=float(m[8]),
-                            warm=None if flat is None else _split_uetl(flat, self.n), penalty=float(m[3]),
-                            warm_flat=flat)
+        return _result(self._meta, self._X.copy(), self._uetl.copy(), self.n, float(self._meta[1]))
 
     def set_warm(self, warm: tuple, flat: Optional[np.ndarray] = None) -> None:
         """Load a warm start (U, E, T, L) into the solver's iterate (``flat``: the same, contiguous)."""
@@ -222,17 +226,11 @@ class ConvexOcp:
         """The solution in plx_bnb's slot ``slot`` (copied out of the pool), reported with ``objective``."""
         n = self.n
         nw = n * (1 + N_EXTRA + 2 * N_ROWS)
-        sl = 12 + nw + 7 * (n + 1)
+        sl = _META + nw + 7 * (n + 1)   # slot_len() in _ipm.c
         off = nw + slot * sl
         seg = self._pool[off:off + sl].copy()
-        flat = seg[12:12 + nw]
-        warm = _split_uetl(flat, n)
-        X = seg[12 + nw:12 + nw + 4 * (n + 1)].reshape(n + 1, 4)
-        st, _, obj_full, pen, iters, stat, prim, mz, ms = seg[:9].tolist()   # META order
-        cut = st == CUT_OFF
-        return ConvexResult(status=int(st), X=X, U=warm[0], objective=objective, objective_full=obj_full,
-                            iterations=int(iters), stationarity=stat, primal_residual=prim, max_zeta=mz,
-                            max_sigma=ms, warm=None if cut else warm, penalty=pen, warm_flat=None if cut else flat)
+        X = seg[_META + nw:_META + nw + 4 * (n + 1)].reshape(n + 1, 4)
+        return _result(seg[:_META], X, seg[_META:_META + nw], n, objective)
 
     # ------------------------------------------------------------------ casadi engine
     def _init_casadi(self) -> None:
