@@ -4,7 +4,8 @@ ROS-free. ``make_scenario(kind, seed)`` is deterministic; ``Scenario.name`` is `
 Traffic cars are driven by the intelligent driver model (:mod:`.idm`).
 """
 from .idm import IdmParams, idm_acceleration
-from .synthetic import (SCENARIO_KINDS, Scenario, TrafficCar, builtin_suite, make_scenario, parse_scenario)
+from .scenario import LANES, RecordedTrack, Scenario, TrafficCar
+from .synthetic import SCENARIO_KINDS, builtin_suite, make_scenario, parse_scenario
 
-__all__ = ["IdmParams", "idm_acceleration", "SCENARIO_KINDS", "Scenario", "TrafficCar", "builtin_suite",
+__all__ = ["LANES", "RecordedTrack", "IdmParams", "idm_acceleration", "SCENARIO_KINDS", "Scenario", "TrafficCar", "builtin_suite",
            "make_scenario", "parse_scenario"]

@@ -14,8 +14,6 @@ its rear bumper. Durations are uniform in [5, 8] s (mean 6.5 s, the paper's aver
 """
 from __future__ import annotations
 
-import dataclasses
-import math
 import zlib
 from typing import Optional
 
@@ -24,77 +22,9 @@ import numpy as np
 from ..config import OcpConfig
 from ..types import SpeedLimit
 from .idm import IdmParams
+from .scenario import Scenario, TrafficCar
 
 SCENARIO_KINDS: tuple[str, ...] = ("braking", "speed_limit_down", "speed_limit_up", "cut_in")
-LANES = ("ego", "adjacent")
-
-
-@dataclasses.dataclass(frozen=True)
-class TrafficCar:
-    """A traffic car. ``s0`` rear bumper [m], ``v0`` [m/s], ``length`` [m], ``lane`` 'ego' or 'adjacent';
-    ``v_des_schedule``: ((t [s], v_des [m/s]), ...) changes of the IDM desired speed; ``cut_in_time`` [s]:
-    when an 'adjacent' car moves into the ego lane (None = never); ``obeys_speed_limit``: the IDM desired
-    speed is capped by the speed limit at the car's position."""
-
-    name: str
-    s0: float
-    v0: float
-    idm: IdmParams = IdmParams()
-    length: float = 4.5
-    lane: str = "ego"
-    v_des_schedule: tuple[tuple[float, float], ...] = ()
-    cut_in_time: Optional[float] = None
-    obeys_speed_limit: bool = True
-
-    def __post_init__(self) -> None:
-        if self.lane not in LANES:
-            raise ValueError(f"TrafficCar.lane must be one of {LANES}, got {self.lane!r}")
-        for name in ("s0", "v0", "length"):
-            if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"TrafficCar.{name} must be finite")
-        if self.v0 < 0 or self.length <= 0:
-            raise ValueError("TrafficCar.v0 must be >= 0 and TrafficCar.length > 0")
-        if self.cut_in_time is not None and self.lane != "adjacent":
-            raise ValueError("TrafficCar.cut_in_time needs lane='adjacent'")
-
-    def v_des_at(self, t: float) -> float:
-        """Desired speed in force at time t [s]."""
-        v = self.idm.v_des
-        for t_change, v_new in self.v_des_schedule:
-            if t >= t_change:
-                v = v_new
-        return v
-
-
-@dataclasses.dataclass(frozen=True)
-class Scenario:
-    """One closed-loop scenario: ego start state ``ego_x0`` [s, v, a, j], traffic ``cars``, the speed
-    limit, and ``duration_s``. ``name`` = ``"<kind>_<seed>"``."""
-
-    name: str
-    kind: str
-    seed: int
-    duration_s: float
-    ego_x0: tuple[float, float, float, float]
-    cars: tuple[TrafficCar, ...]
-    speed_limit: SpeedLimit
-    ego_length: float = 4.5
-    description: str = ""
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
-            raise ValueError(f"Scenario.duration_s must be > 0, got {self.duration_s}")
-        if len(self.ego_x0) != 4 or not all(math.isfinite(v) for v in self.ego_x0) or self.ego_x0[1] < 0:
-            raise ValueError(f"Scenario.ego_x0 must be 4 finite values with v >= 0, got {self.ego_x0}")
-        names = [c.name for c in self.cars]
-        if len(set(names)) != len(names):
-            raise ValueError(f"Scenario.cars: duplicate names {names}")
-
-    def n_steps(self, t_d: float) -> int:
-        """Number of control steps of length t_d that cover the duration."""
-        return int(math.ceil(self.duration_s / t_d - 1e-9))
-
-
 def _rng(kind: str, seed: int) -> np.random.Generator:
     return np.random.default_rng([int(seed), zlib.crc32(kind.encode())])
 

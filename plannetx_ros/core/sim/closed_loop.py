@@ -13,10 +13,11 @@ from typing import Any, Optional
 import numpy as np
 
 from ..config import OcpConfig
+from ..constraints import safety_distance
 from ..dynamics import discrete_matrices
 from ..prediction import predict_lead
 from ..scenarios.idm import idm_acceleration
-from ..scenarios.synthetic import Scenario
+from ..scenarios.scenario import Scenario
 from ..types import PlanningProblem, SpeedLimit
 
 log = logging.getLogger(__name__)
@@ -27,11 +28,6 @@ SAFETY_DISTANCE = "safety_distance"
 SPEED_LIMIT = "speed_limit"
 BOX = "box"            # v, a or j outside the OcpConfig box
 LEAD_CHANGE = "lead_change"
-
-
-def safety_distance(cfg: OcpConfig, v: float, v_lead: float) -> float:
-    """The paper's safety distance max((v^2 - v_l^2) / (2 a_brake) + v t_brake, d_min) [m]."""
-    return max((v * v - v_lead * v_lead) / (2.0 * cfg.a_brake) + v * cfg.t_brake, cfg.d_min)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,0 +1,116 @@
+"""The OCP's rows and their violations: the one definition used by the planners and the simulator.
+
+Rows (DESIGN.md section 3), stages k = 1..N of a plan (stage 0 is the measured state):
+
+- ``v_min`` / ``v_max``, ``a_min`` / ``a_max``, ``j_min`` / ``j_max``: hard boxes;
+- the speed limit ``v_k <= v_max(s_k)`` (``v_max_1`` before ``s_change``, ``v_max_2`` after): hard;
+- the safety distance ``max((v_k^2 - vl_k^2) / (2 a_brake) + v_k t_brake, d_min) <= sl_k - s_k``: soft
+  (its slack zeta_k is penalised), so a plan may break it where a crash is unavoidable.
+
+:func:`check_plan` measures every row of a plan in O(N) numpy; :class:`PlanCheck` says which rows a
+plan breaks and by how much. A planner's status uses it to decide ``success``: a plan is not a
+success when it breaks a hard row by more than ``HARD_TOL`` or the safety distance by more than
+``SLACK_TOL`` (the MPC reports such a slack only where it is unavoidable, and then says so too).
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Optional
+
+import numpy as np
+
+from .config import OcpConfig
+from .types import PlanningProblem, SpeedLimit
+
+HARD_TOL = 1e-4    # SI units of the row: a hard row broken by more than this is a violation
+SLACK_TOL = 1e-3   # m: a safety-distance slack above this is a violation
+_S_TOL = 1e-7      # m: position tolerance at the speed-limit change (s == s_change may take either limit)
+
+ROWS = ("v_min", "v_max", "a_min", "a_max", "j_min", "j_max", "speed_limit", "safety_distance")
+
+
+def safety_distance(cfg: OcpConfig, v, v_lead):
+    """The paper's safety distance max((v^2 - v_l^2) / (2 a_brake) + v t_brake, d_min) [m]; scalars or arrays."""
+    d = (np.square(v) - np.square(v_lead)) / (2.0 * cfg.a_brake) + np.multiply(v, cfg.t_brake)
+    out = np.maximum(d, cfg.d_min)
+    return float(out) if np.ndim(out) == 0 else out
+
+
+def speed_limit_upper(limit: SpeedLimit, s: np.ndarray) -> np.ndarray:
+    """The speed-limit row's bound at positions s (either limit within ``_S_TOL`` of the change)."""
+    s = np.asarray(s, dtype=np.float64)
+    if not limit.has_change:
+        return np.full(s.shape, limit.v_max_1)
+    both = max(limit.v_max_1, limit.v_max_2)
+    return np.where(s < limit.s_change - _S_TOL, limit.v_max_1,
+                    np.where(s > limit.s_change + _S_TOL, limit.v_max_2, both))
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanCheck:
+    """Violations of a plan's rows over stages 1..N: ``violation[row]`` >= 0 (SI units of the row; 0 =
+    satisfied) for every name in ``ROWS``, and ``finite`` (all states finite)."""
+
+    finite: bool
+    violation: dict
+
+    @property
+    def max_slack(self) -> float:
+        """Largest safety-distance slack [m]."""
+        return self.violation["safety_distance"]
+
+    @property
+    def max_hard(self) -> float:
+        """Largest violation of a hard row (boxes, speed limit) [SI units]."""
+        return max(v for r, v in self.violation.items() if r != "safety_distance")
+
+    def broken(self, hard_tol: float = HARD_TOL, slack_tol: float = SLACK_TOL) -> list[tuple[str, float]]:
+        """(row, violation) of every row broken beyond its tolerance, largest first."""
+        out = [(r, v) for r, v in self.violation.items()
+               if v > (slack_tol if r == "safety_distance" else hard_tol)]
+        return sorted(out, key=lambda rv: -rv[1])
+
+    def ok(self, hard_tol: float = HARD_TOL, slack_tol: float = SLACK_TOL) -> bool:
+        """True when the plan is finite and breaks no row beyond its tolerance."""
+        return self.finite and not self.broken(hard_tol, slack_tol)
+
+    def message(self, hard_tol: float = HARD_TOL, slack_tol: float = SLACK_TOL) -> str:
+        """One line naming the broken rows and by how much ('' when none)."""
+        if not self.finite:
+            return "plan is not finite"
+        parts = []
+        for row, v in self.broken(hard_tol, slack_tol):
+            unit = {"v": "m/s", "a": "m/s^2", "j": "m/s^3"}.get(row[0], "m/s")
+            if row == "safety_distance":
+                parts.append(f"safety distance broken by up to {v:.3f} m")
+            elif row == "speed_limit":
+                parts.append(f"speed limit exceeded by up to {v:.3f} m/s")
+            elif row == "v_min":
+                parts.append(f"speed below {row} (negative speed) by up to {v:.3f} m/s")
+            else:
+                parts.append(f"{row} bound broken by up to {v:.3g} {unit}")
+        return "; ".join(parts)
+
+
+def check_plan(cfg: OcpConfig, states: np.ndarray, problem: PlanningProblem,
+               lead: Optional[np.ndarray] = None) -> PlanCheck:
+    """Measure every row of ``states`` (N+1, 4) against ``problem`` (its lead prediction (N+1, 3) and
+    speed limit); ``lead`` overrides the problem's lead rows (N+1, >=2) [s, v]."""
+    X = np.asarray(states, dtype=np.float64)
+    if not np.all(np.isfinite(X)):
+        return PlanCheck(False, {r: float("inf") for r in ROWS})
+    Y = X[1:]
+    v, a, j = Y[:, 1], Y[:, 2], Y[:, 3]
+    viol = {
+        "v_min": max(0.0, float(np.max(cfg.v_min - v))), "v_max": max(0.0, float(np.max(v - cfg.v_max))),
+        "a_min": max(0.0, float(np.max(cfg.a_min - a))), "a_max": max(0.0, float(np.max(a - cfg.a_max))),
+        "j_min": max(0.0, float(np.max(cfg.j_min - j))), "j_max": max(0.0, float(np.max(j - cfg.j_max))),
+        "speed_limit": max(0.0, float(np.max(v - speed_limit_upper(problem.speed_limit, Y[:, 0])))),
+        "safety_distance": 0.0,
+    }
+    lead_rows = problem.lead if lead is None else lead
+    if lead_rows is not None:
+        L = np.asarray(lead_rows, dtype=np.float64)[1:]
+        need = safety_distance(cfg, v, L[:, 1])
+        viol["safety_distance"] = max(0.0, float(np.max(need - (L[:, 0] - Y[:, 0]))))
+    return PlanCheck(True, viol)
