@@ -16,10 +16,8 @@ from std_msgs.msg import Header
 from plannetx_ros.core.types import PlanStatus
 
 from .stamps import ns_to_time, time_to_ns
+from .topics import LOGGER_STATUS_NAME, PLANNER_STATUS_NAME, PLAYER_STATUS_NAME  # noqa: F401  (re-exported)
 
-PLANNER_STATUS_NAME = "plannetx/planner"
-PLAYER_STATUS_NAME = "plannetx/scenario_player"
-LOGGER_STATUS_NAME = "plannetx/mcap_logger"
 
 OK, WARN, ERROR = 0, 1, 2
 

@@ -24,7 +24,7 @@ from plannetx_ros.core.prediction import predict_lead  # noqa: E402
 from plannetx_ros.core.scenarios import make_scenario  # noqa: E402
 from plannetx_ros.core.sim import run_closed_loop  # noqa: E402
 from plannetx_ros.core.types import PlanningProblem  # noqa: E402
-from plannetx_ros.nodes._common import interface_qos  # noqa: E402
+from msg_adapters.topics import interface_qos  # noqa: E402
 
 CFG = OcpConfig()
 N, TD = CFG.horizon, CFG.t_d

@@ -26,10 +26,10 @@ def main(argv: Optional[list[str]] = None) -> int:
 
     from ..core.config import OcpConfig
     from ..core.types import Plan, PlanStatus
-    from ..nodes._common import CONTROLS, EGO_STATE, PLAN, PLANNER_STATUS, interface_qos
+    from msg_adapters.topics import CONTROLS, EGO_STATE, NAMESPACE, PLAN, PLANNER_STATUS, interface_qos
 
     rclpy.init(args=argv)
-    node = Node("relay", namespace="/plannetx", start_parameter_services=False)
+    node = Node("relay", namespace=NAMESPACE, start_parameter_services=False)
     cfg = OcpConfig()
     n = cfg.horizon
     plan = Plan(np.zeros((n + 1, 4)), np.zeros(n), PlanStatus(planner="relay", success=True,

@@ -15,6 +15,8 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.signals import SignalHandlerOptions
 
+from msg_adapters.topics import PLANNER_NODE_FQN
+
 
 class RosClient:
     """A node in its own Context on ``domain_id``; ``spin_until(cond, timeout)`` spins until cond() is true."""
@@ -39,7 +41,7 @@ class RosClient:
             self.executor.spin_once(timeout_sec=min(left, 0.05))
         return True
 
-    def param_client(self, target: str = "/plannetx/planner", timeout: float = 20.0) -> AsyncParameterClient:
+    def param_client(self, target: str = PLANNER_NODE_FQN, timeout: float = 20.0) -> AsyncParameterClient:
         if self._params is None:
             self._params = AsyncParameterClient(self.node, target)
             if not self._params.wait_for_services(timeout_sec=timeout):
@@ -84,7 +86,8 @@ class SwapAt(threading.Thread):
     def run(self) -> None:
         from rosgraph_msgs.msg import Clock
 
-        from ..nodes._common import interface_qos
+        from msg_adapters.topics import (CLOCK, EGO_STATE_TOPIC, LEAD_PREDICTION_TOPIC, SPEED_LIMIT_TOPIC,
+                                         interface_qos)
 
         try:
             client = RosClient(self.domain_id, "plannetx_swap")
@@ -102,7 +105,7 @@ class SwapAt(threading.Thread):
                 st = msg.header.stamp
                 self.clock_s = max(self.clock_s, st.sec + st.nanosec * 1e-9)
 
-            client.node.create_subscription(Clock, "/clock", on_clock, interface_qos())
+            client.node.create_subscription(Clock, CLOCK, on_clock, interface_qos())
             client.param_client(timeout=self.timeout)
             ok, why = client.set_planner(self.target, self.timeout, parameter="prepare_planner")
             if not ok:  # the target cannot be built: say so instead of swapping mid-run
@@ -112,9 +115,9 @@ class SwapAt(threading.Thread):
             # (the player counts the subscribers of all three scenario topics, so subscribe to all three)
             from std_msgs.msg import Float64MultiArray
             from trajectory_msgs.msg import JointTrajectory
-            for msg_type, topic, cb in ((JointTrajectory, "/plannetx/scenario/ego_state", on_ego),
-                                        (JointTrajectory, "/plannetx/scenario/lead_prediction", lambda m: None),
-                                        (Float64MultiArray, "/plannetx/scenario/speed_limit", lambda m: None)):
+            for msg_type, topic, cb in ((JointTrajectory, EGO_STATE_TOPIC, on_ego),
+                                        (JointTrajectory, LEAD_PREDICTION_TOPIC, lambda m: None),
+                                        (Float64MultiArray, SPEED_LIMIT_TOPIC, lambda m: None)):
                 client.node.create_subscription(msg_type, topic, cb, interface_qos())
             due = lambda: self.clock_s >= self.t_swap_s - 1e-9  # noqa: E731
             if self.result is not None:

@@ -40,7 +40,9 @@ def latency(args: argparse.Namespace) -> dict[str, Any]:
     from ..core.config import OcpConfig
     from ..core.planners import available_planners
     from ..core.sampling import sample_problem
-    from ..nodes._common import interface_qos
+    from msg_adapters.topics import (EGO_STATE_TOPIC, LEAD_PREDICTION_TOPIC, PLAN_TOPIC, PLANNER_STATUS_TOPIC,
+                                     SPEED_LIMIT_TOPIC, interface_qos)
+
     from ._ros_client import RosClient
     from .launch import NodeGroup, ros_env
 
@@ -55,7 +57,7 @@ def latency(args: argparse.Namespace) -> dict[str, Any]:
     recv: dict[int, float] = {}
     solve: dict[int, float] = {}
     internal: dict[int, float] = {}
-    client.node.create_subscription(JointTrajectory, "/plannetx/planner/plan",
+    client.node.create_subscription(JointTrajectory, PLAN_TOPIC,
                                     lambda m: recv.setdefault(ma.msg_stamp_ns(m), time.perf_counter()), q)
 
     def on_status(m: Any) -> None:
@@ -64,10 +66,10 @@ def latency(args: argparse.Namespace) -> dict[str, Any]:
             solve[stamp] = float(v["solve_time_s"])
             internal[stamp] = float(v.get("latency_s", "nan"))
 
-    client.node.create_subscription(DiagnosticArray, "/plannetx/planner/status", on_status, q)
-    pub_ego = client.node.create_publisher(JointTrajectory, "/plannetx/scenario/ego_state", q)
-    pub_lead = client.node.create_publisher(JointTrajectory, "/plannetx/scenario/lead_prediction", q)
-    pub_lim = client.node.create_publisher(Float64MultiArray, "/plannetx/scenario/speed_limit", q)
+    client.node.create_subscription(DiagnosticArray, PLANNER_STATUS_TOPIC, on_status, q)
+    pub_ego = client.node.create_publisher(JointTrajectory, EGO_STATE_TOPIC, q)
+    pub_lead = client.node.create_publisher(JointTrajectory, LEAD_PREDICTION_TOPIC, q)
+    pub_lim = client.node.create_publisher(Float64MultiArray, SPEED_LIMIT_TOPIC, q)
     from ._calib import describe, machine_speed
 
     results: dict[str, Any] = {"machine_speed": machine_speed()}
@@ -156,7 +158,9 @@ def logger(args: argparse.Namespace) -> dict[str, Any]:
     from ..core.planners import make_planner
     from ..core.prediction import predict_lead
     from ..core.types import PlanningProblem
-    from ..nodes._common import interface_qos
+    from msg_adapters.topics import (EGO_STATE_TOPIC, LEAD_PREDICTION_TOPIC, PLAN_TOPIC, PLANNER_STATUS_TOPIC,
+                                     interface_qos)
+
     from ._ros_client import RosClient
     from .launch import NodeGroup
 
@@ -164,8 +168,8 @@ def logger(args: argparse.Namespace) -> dict[str, Any]:
     bag = Path(args.bag) if args.bag else Path(tempfile.mkdtemp(prefix="plannetx_bench_")) / "bag"
     lead = predict_lead(40.0, 20.0, -1.0, cfg.horizon, cfg.t_d, cfg.t_acc)
     plan = make_planner("brake", cfg).plan(PlanningProblem(np.array([0.0, 20.0, 0.0, 0.0]), lead))
-    topics = {"/plannetx/scenario/ego_state": JointTrajectory, "/plannetx/scenario/lead_prediction": JointTrajectory,
-              "/plannetx/planner/plan": JointTrajectory, "/plannetx/planner/status": DiagnosticArray}
+    topics = {EGO_STATE_TOPIC: JointTrajectory, LEAD_PREDICTION_TOPIC: JointTrajectory,
+              PLAN_TOPIC: JointTrajectory, PLANNER_STATUS_TOPIC: DiagnosticArray}
     group = NodeGroup(args.domain_id, log_dir=Path(args.log_dir) if args.log_dir else None)
     client = RosClient(args.domain_id, "bench_logger")
     q = interface_qos(1000)
@@ -182,11 +186,11 @@ def logger(args: argparse.Namespace) -> dict[str, Any]:
         for i in range(n_total):
             topic = names[i % len(names)]
             stamp = i * 1_000_000
-            if topic.endswith("ego_state"):
+            if topic == EGO_STATE_TOPIC:
                 msg = ma.state_to_msg([float(i), 20.0, 0.0, 0.0], stamp)
-            elif topic.endswith("lead_prediction"):
+            elif topic == LEAD_PREDICTION_TOPIC:
                 msg = ma.lead_to_msg(lead, stamp, cfg.t_d)
-            elif topic.endswith("plan"):
+            elif topic == PLAN_TOPIC:
                 msg = ma.plan_to_msgs(plan, stamp, cfg.t_d)[0]
             else:
                 msg = ma.status_to_msg(plan.status, stamp, "brake", {"plans": i})

@@ -19,7 +19,7 @@ from typing import IO, Any, Mapping, Optional, Sequence
 
 import yaml
 
-NODES = ("scenario_player", "planner", "mcap_logger")
+from msg_adapters.topics import NODES, fq
 
 
 def params_dir() -> Path:
@@ -65,7 +65,7 @@ def node_command(name: str, overrides: Optional[Mapping[str, Any]] = None, param
         if override_file is None:
             override_file = Path(tempfile.mkdtemp(prefix="plannetx_params_")) / f"{name}.yaml"
         override_file.parent.mkdir(parents=True, exist_ok=True)
-        data = {f"/plannetx/{name}": {"ros__parameters": {k: (list(v) if isinstance(v, tuple) else v)
+        data = {fq(name): {"ros__parameters": {k: (list(v) if isinstance(v, tuple) else v)
                                                           for k, v in overrides.items()}}}
         override_file.write_text(yaml.safe_dump(data, sort_keys=False))
         cmd += ["--params-file", str(override_file)]

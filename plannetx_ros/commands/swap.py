@@ -5,8 +5,10 @@ import argparse
 import os
 import time
 
+from msg_adapters.topics import PLANNER_NODE_FQN
 
-def set_planner(name: str, domain_id: int, node: str = "/plannetx/planner", timeout: float = 10.0) -> tuple[bool, str]:
+
+def set_planner(name: str, domain_id: int, node: str = PLANNER_NODE_FQN, timeout: float = 10.0) -> tuple[bool, str]:
     """Ask ``node`` to switch to backend ``name``; returns (accepted, reason). ValueError if not reachable."""
     import rclpy
     from rclpy.context import Context
@@ -45,7 +47,7 @@ def set_planner(name: str, domain_id: int, node: str = "/plannetx/planner", time
 def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("name", help="backend name (see `plannetx-ros planners`)")
     p.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")))
-    p.add_argument("--node", default="/plannetx/planner")
+    p.add_argument("--node", default=PLANNER_NODE_FQN, help="the planner node's full name (default %(default)s)")
     p.add_argument("--timeout", type=float, default=10.0)
     p.set_defaults(func=run)
 

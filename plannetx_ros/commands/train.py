@@ -8,7 +8,7 @@ import json
 def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", choices=("plannetx", "plannetx_enc", "bc", "plannetx_lu"), default=None,
                    help="backend to train (overrides the YAML)")
-    p.add_argument("--config", default=None, help="training YAML (see params/train_*.yaml)")
+    p.add_argument("--config", default=None, help="training YAML, e.g. configs/train/plannetx.yaml (default: TrainConfig defaults)")
     p.add_argument("--ocp", default=None, help="OcpConfig YAML (default: the training data's)")
     p.add_argument("--out", default=None, help="run folder (overrides the YAML); an existing run is resumed")
     p.add_argument("--epochs", type=int, default=None, help="override epochs")

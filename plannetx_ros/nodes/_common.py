@@ -1,4 +1,7 @@
-"""Helpers shared by the nodes: namespace, topic names, parameter descriptors, the Jazzy main()."""
+"""Helpers shared by the nodes: parameter descriptors, the OCP parameters, the Jazzy main().
+
+The topic contract (namespace, names, types, QoS) lives in :mod:`msg_adapters.topics`.
+"""
 from __future__ import annotations
 
 import os
@@ -10,39 +13,8 @@ import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from plannetx_ros.core.config import OcpConfig
-
-NAMESPACE = "/plannetx"
-EGO_STATE = "scenario/ego_state"
-LEAD_PREDICTION = "scenario/lead_prediction"
-SPEED_LIMIT = "scenario/speed_limit"
-SCENARIO_STATUS = "scenario/status"
-PLAN = "planner/plan"
-CONTROLS = "planner/controls"
-PLANNER_STATUS = "planner/status"
-LOGGER_STATUS = "mcap_logger/status"
-CLOCK = "/clock"
-
-# Interface topics and their types ("pkg/msg/Type"), fully qualified.
-TOPIC_TYPES: dict[str, str] = {
-    f"{NAMESPACE}/{EGO_STATE}": "trajectory_msgs/msg/JointTrajectory",
-    f"{NAMESPACE}/{LEAD_PREDICTION}": "trajectory_msgs/msg/JointTrajectory",
-    f"{NAMESPACE}/{SPEED_LIMIT}": "std_msgs/msg/Float64MultiArray",
-    f"{NAMESPACE}/{PLAN}": "trajectory_msgs/msg/JointTrajectory",
-    f"{NAMESPACE}/{CONTROLS}": "trajectory_msgs/msg/JointTrajectory",
-    f"{NAMESPACE}/{PLANNER_STATUS}": "diagnostic_msgs/msg/DiagnosticArray",
-    f"{NAMESPACE}/{SCENARIO_STATUS}": "diagnostic_msgs/msg/DiagnosticArray",
-    f"{NAMESPACE}/{LOGGER_STATUS}": "diagnostic_msgs/msg/DiagnosticArray",
-    CLOCK: "rosgraph_msgs/msg/Clock",
-}
-
-
-def interface_qos(depth: int = 10) -> QoSProfile:
-    """Reliable, volatile, keep-last(depth): the QoS of every interface topic."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
 
 
 def descriptor(description: str, *, read_only: bool = False, float_range: Optional[tuple[float, float]] = None,

@@ -29,10 +29,11 @@ from rclpy.signals import SignalHandlerOptions
 
 import msg_adapters as ma
 
-from ._common import LOGGER_STATUS, NAMESPACE, TOPIC_TYPES, descriptor
+from msg_adapters.topics import DEFAULT_LOG_TOPICS, LOGGER_NODE, LOGGER_STATUS, NAMESPACE, TOPIC_TYPES, logger_status_qos
 
-DEFAULT_TOPICS = ("scenario/ego_state", "scenario/lead_prediction", "scenario/speed_limit", "scenario/status",
-                  "planner/plan", "planner/controls", "planner/status", "/clock")
+from ._common import descriptor
+
+DEFAULT_TOPICS = DEFAULT_LOG_TOPICS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,7 +81,7 @@ class McapLoggerNode(Node):
     """Raw subscriptions -> rosbags ``Writer`` (rosbag2 v9, MCAP storage)."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("mcap_logger", namespace=kwargs.pop("namespace", NAMESPACE), **kwargs)
+        super().__init__(LOGGER_NODE, namespace=kwargs.pop("namespace", NAMESPACE), **kwargs)
         ro = dict(read_only=True)
         d = self.declare_parameter
         d("output", "", descriptor("bag folder to create ('' = bags/plannetx_<UTC time>)", **ro))
@@ -118,9 +119,7 @@ class McapLoggerNode(Node):
                 self._unresolved.append(full)
         self._discover_timer = self.create_timer(0.5, self._discover) if self._unresolved else None
         # Latched (transient local), so a late subscriber (the player waiting for the recording) gets it.
-        self.pub_status = self.create_publisher(DiagnosticArray, LOGGER_STATUS, QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.pub_status = self.create_publisher(DiagnosticArray, LOGGER_STATUS, logger_status_qos())
         self._connected: tuple[str, ...] = ()
         self._conn_timer = self.create_timer(0.05, self._check_connected)
         if self.config.status_period_s > 0:

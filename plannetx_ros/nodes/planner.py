@@ -35,8 +35,10 @@ from plannetx_ros.core.planners import available_planners
 from plannetx_ros.core.sim.runtime import (MISSING_LEAD_POLICIES, STALE_LEAD_POLICIES, BackendPool, InputBuffer,
                                            PlannerRuntimeConfig, braking_fallback)
 
-from ._common import (CONTROLS, EGO_STATE, LEAD_PREDICTION, NAMESPACE, PLAN, PLANNER_STATUS, SPEED_LIMIT,
-                      declare_ocp, descriptor, interface_qos, run_main)
+from msg_adapters.topics import (CONTROLS, EGO_STATE, LEAD_PREDICTION, NAMESPACE, PLAN, PLANNER_NODE, PLANNER_STATUS,
+                                 SPEED_LIMIT, interface_qos)
+
+from ._common import declare_ocp, descriptor, run_main
 
 BUILDING_REASON = "is being built; retry in a moment"
 _DYNAMIC = ("planner", "max_input_age_s", "stale_lead_policy", "missing_lead_policy", "sync_window_s")
@@ -46,7 +48,7 @@ class PlannerNode(Node):
     """Thin shell around ``BackendPool`` + ``InputBuffer`` (plannetx_ros.core.sim.runtime)."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("planner", namespace=kwargs.pop("namespace", NAMESPACE), **kwargs)
+        super().__init__(PLANNER_NODE, namespace=kwargs.pop("namespace", NAMESPACE), **kwargs)
         self.cfg = declare_ocp(self)
         names = available_planners()
         d = self.declare_parameter

@@ -16,7 +16,6 @@ from typing import Any, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
@@ -28,15 +27,17 @@ from plannetx_ros.core.sim.closed_loop import COLLISION, ClosedLoopSim
 from plannetx_ros.core.sim.player import PLAYER_MODES, PlayerConfig, braking_control, control_at
 from plannetx_ros.core.scenarios import SCENARIO_KINDS
 
-from ._common import (CLOCK, CONTROLS, EGO_STATE, LEAD_PREDICTION, LOGGER_STATUS, NAMESPACE, SCENARIO_STATUS, SPEED_LIMIT,
-                      declare_ocp, descriptor, interface_qos, run_main)
+from msg_adapters.topics import (CLOCK, CONTROLS, EGO_STATE, LEAD_PREDICTION, LOGGER_STATUS, NAMESPACE, PLAYER_NODE,
+                                 SCENARIO_STATUS, SPEED_LIMIT, interface_qos, logger_status_qos)
+
+from ._common import declare_ocp, descriptor, run_main
 
 
 class ScenarioPlayerNode(Node):
     """Thin shell around ``ClosedLoopSim`` (plannetx_ros.core.sim)."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__("scenario_player", namespace=kwargs.pop("namespace", NAMESPACE), **kwargs)
+        super().__init__(PLAYER_NODE, namespace=kwargs.pop("namespace", NAMESPACE), **kwargs)
         self.cfg = declare_ocp(self)
         ro = dict(read_only=True)
         d = self.declare_parameter
@@ -74,9 +75,8 @@ class ScenarioPlayerNode(Node):
         self._controls_sub = self.create_subscription(JointTrajectory, CONTROLS, self._on_controls, qos)
         self._logger_ready = not self.config.wait_for_logger
         if self.config.wait_for_logger:
-            latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
-            self._logger_sub = self.create_subscription(DiagnosticArray, LOGGER_STATUS, self._on_logger_status, latched)
+            self._logger_sub = self.create_subscription(DiagnosticArray, LOGGER_STATUS, self._on_logger_status,
+                                                        logger_status_qos())
         self.finished = False
         self.running = False
         self.timeouts = 0

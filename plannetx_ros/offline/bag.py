@@ -13,8 +13,8 @@ from typing import Any, Iterator, Optional, Sequence
 import numpy as np
 
 import msg_adapters as ma
-
-NS = "/plannetx"
+from msg_adapters.topics import (EGO_STATE_TOPIC, LEAD_PREDICTION_TOPIC, PLANNER_STATUS_TOPIC, SCENARIO_STATUS_TOPIC,
+                                 SPEED_LIMIT_TOPIC)
 
 
 def _reader(path: Path):
@@ -86,7 +86,7 @@ def _switches(path: Path) -> tuple[list[tuple[int, str]], list[str]]:
     backends: list[str] = []
     switches: list[tuple[int, str]] = []
     prev = None
-    for _, _, msg in read_messages(path, [f"{NS}/planner/status"]):
+    for _, _, msg in read_messages(path, [PLANNER_STATUS_TOPIC]):
         try:
             values, stamp = ma.msg_to_status(msg)
         except ValueError:
@@ -152,23 +152,23 @@ def run_summary(path: str | Path) -> RunSummary:
     scen: dict[str, str] = {}
     for topic, _, msg in read_messages(path):
         try:
-            if topic == f"{NS}/scenario/ego_state":
+            if topic == EGO_STATE_TOPIC:
                 x, stamp = ma.msg_to_state(msg)
                 ego[stamp] = x
                 if limit is not None:
                     excess = max(excess, float(x[1] - limit.at(x[0])))
-            elif topic == f"{NS}/scenario/lead_prediction":
+            elif topic == LEAD_PREDICTION_TOPIC:
                 pts = list(msg.points)
                 lead[ma.msg_stamp_ns(msg)] = (np.array([[p.positions[0], p.velocities[0], p.accelerations[0]]
                                                         for p in pts]) if pts else None)
-            elif topic == f"{NS}/scenario/speed_limit":
+            elif topic == SPEED_LIMIT_TOPIC:
                 limit = ma.msg_to_speed_limit(msg)
-            elif topic == f"{NS}/planner/status":
+            elif topic == PLANNER_STATUS_TOPIC:
                 values, stamp = ma.msg_to_status(msg)
                 if values.get("event") == "plan":
                     plans[stamp] = (values.get("backend", "?"), float(values.get("solve_time_s", "nan")),
                                     values.get("success") == "true")
-            elif topic == f"{NS}/scenario/status":
+            elif topic == SCENARIO_STATUS_TOPIC:
                 scen, _ = ma.msg_to_status(msg, ma.PLAYER_STATUS_NAME)
         except ValueError:
             continue

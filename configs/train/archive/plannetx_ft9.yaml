@@ -1,4 +1,4 @@
-# PlanNetX fine-tuning, ninth cycle: from the checkpoint shipped 2026-12-15 (params/train_plannetx_ft7.yaml's
+# PlanNetX fine-tuning, ninth cycle: from the checkpoint shipped 2026-12-15 (configs/train/archive/plannetx_ft7.yaml's
 # result, test trajectory MSE 0.0136) on 850 000 training instances (shards 250-424 added by
 # `dataset --train 850000`; the first 500 000 unchanged), 7 epochs (~85 min on 2 cores), with an
 # exponential moving average of the weights (half-life ~1400 steps, ~0.4 epoch) used for validation,

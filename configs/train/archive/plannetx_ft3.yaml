@@ -1,4 +1,4 @@
-# PlanNetX fine-tuning, fourth cycle (from params/train_plannetx_ft2.yaml's result). Width 256 instead of the paper's 512: ~4x cheaper per
+# PlanNetX fine-tuning, fourth cycle (from configs/train/archive/plannetx_ft2.yaml's result). Width 256 instead of the paper's 512: ~4x cheaper per
 # step, which is what the 0.5 ms planning-time target and the 2-core CPU training budget need.
 train:
   init_from: runs/plannetx_100k_ft2/best.pt   # fourth cosine cycle from the 26 + 8 + 20 epoch run

@@ -1,4 +1,4 @@
-# PlanNetX fine-tuning, tenth cycle: from the ninth cycle's best (params/train_plannetx_ft9.yaml,
+# PlanNetX fine-tuning, tenth cycle: from the ninth cycle's best (configs/train/archive/plannetx_ft9.yaml,
 # 850 000 instances, weight averaging) on 972 000 training instances (shards 425-485; the first
 # 850 000 unchanged; `dataset --splits train --train 972000 --shard-size 2000 --seed 0 --overspeed`
 # makes exactly these), epochs and learning rate as below, weight averaging as before.

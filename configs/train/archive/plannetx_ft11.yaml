@@ -1,4 +1,4 @@
-# PlanNetX fine-tuning, eleventh cycle: from the tenth cycle's best (params/train_plannetx_ft10.yaml,
+# PlanNetX fine-tuning, eleventh cycle: from the tenth cycle's best (configs/train/archive/plannetx_ft10.yaml,
 # the plannetx shipped on 2026-12-15 at 13:35) on 1 450 000 training instances (shards 0-724; the
 # first 972 000 unchanged; `dataset --splits train --train 1450000 --shard-size 2000 --seed 0
 # --overspeed` makes exactly these), with loss-proportional importance sampling of the training

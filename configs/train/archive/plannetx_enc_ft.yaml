@@ -1,4 +1,4 @@
-# PlanNetXEnc started from the shipped PlanNetX (2026-12-15 07:24, params/train_plannetx_ft6.yaml):
+# PlanNetXEnc started from the shipped PlanNetX (2026-12-15 07:24, configs/train/archive/plannetx_ft6.yaml):
 # the policy weights copied, the latent columns of its first layer zero (so training starts at
 # PlanNetX's plans; see train.init_enc_from_policy), the encoder (the paper's: 3 self-attention
 # layers, embedding 32, 4 heads) trained from scratch with it. Same look-ahead as PlanNetX.

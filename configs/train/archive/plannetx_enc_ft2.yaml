@@ -1,4 +1,4 @@
-# PlanNetXEnc, second cycle: from params/train_plannetx_enc_ft.yaml's result (shipped 2026-12-15
+# PlanNetXEnc, second cycle: from configs/train/archive/plannetx_enc_ft.yaml's result (shipped 2026-12-15
 # 09:17), 3 more epochs on the first 300 000 training instances at a smaller peak learning rate.
 train:
   init_from: runs/plannetx_enc_from_policy/best.pt

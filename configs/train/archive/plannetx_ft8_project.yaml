@@ -1,6 +1,6 @@
 # PlanNetX with the box projection (models.PlanNetX.project: every control clamped so the next
 # state keeps a, j in the OCP's boxes; the jerk box then always holds). One short epoch at a
-# small learning rate from params/train_plannetx_ft7.yaml's result, trained with the projection on.
+# small learning rate from configs/train/archive/plannetx_ft7.yaml's result, trained with the projection on.
 # Run 2026-12-15 10:07 with the projection of that time (which also clamped v >= 0): test trajectory
 # MSE 0.0159 vs 0.0136 without, so not shipped; the speed clamp was then removed (see README).
 train:

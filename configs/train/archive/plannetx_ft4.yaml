@@ -1,22 +1,22 @@
-# PlanNetX fine-tuning, third cycle (from params/train_plannetx_ft.yaml's result). Width 256 instead of the paper's 512: ~4x cheaper per
+# PlanNetX fine-tuning, fifth cycle (from configs/train/archive/plannetx_ft3.yaml's result). Width 256 instead of the paper's 512: ~4x cheaper per
 # step, which is what the 0.5 ms planning-time target and the 2-core CPU training budget need.
 train:
-  init_from: runs/plannetx_100k_ft/best.pt   # third cosine cycle from the 26 + 8 epoch run
+  init_from: runs/plannetx_100k_ft3/best.pt   # fifth cosine cycle from the 26 + 8 + 20 + 14 epoch run
   model: plannetx
   train_data: data/expert/train
   val_data: data/expert/val
   test_data: data/expert/test
-  out: runs/plannetx_100k_ft2
+  out: runs/plannetx_100k_ft4
   width: 256
   depth: 3
   # Look-ahead: lead [gap, v] at these later stages are added to the stage input (the paper's
   # PlanNetX sees only p_k and cannot anticipate a cut-in). Free at inference (parameter-only).
   lookahead: [1, 2, 3, 4, 6, 8, 10, 13, 16, 20, 25, 30]
-  lr: 0.0003
+  lr: 0.0002
   lr_final_factor: 0.01
   batch_size: 128
-  epochs: 20
+  epochs: 14
   seed: 0
   max_val: 10000   # validate each epoch on the first 10000 of the 33333 (CPU budget)
   gamma: 0.98
-  threads: 1
+  threads: 2

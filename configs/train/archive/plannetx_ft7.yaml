@@ -1,5 +1,5 @@
 # PlanNetX fine-tuning, eighth cycle: from the checkpoint shipped 2026-12-15 07:24
-# (params/train_plannetx_ft6.yaml's result) on 500 000 training instances (shards 150-249 added
+# (configs/train/archive/plannetx_ft6.yaml's result) on 500 000 training instances (shards 150-249 added
 # by `dataset --train 500000`; the first 300 000 unchanged), 14 epochs (~100 min on 2 cores).
 train:
   init_from: plannetx_ros/models/plannetx.pt

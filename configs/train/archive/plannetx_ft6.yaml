@@ -1,4 +1,4 @@
-# PlanNetX fine-tuning, seventh cycle: from params/train_plannetx_ft5.yaml's result (the shipped
+# PlanNetX fine-tuning, seventh cycle: from configs/train/archive/plannetx_ft5.yaml's result (the shipped
 # checkpoint of 2026-12-15 06:38) on 300 000 training instances (shards 100-149 added; the first
 # 200 000 unchanged), a smaller peak learning rate, 9 epochs.
 train:
