@@ -3,8 +3,14 @@ lead prediction and speed limit; publishes ``planner/plan``, ``planner/controls`
 
 The ROS parameter ``planner`` switches the backend at runtime: validated in the on-set callback
 (unknown name or a backend that fails to build -> rejected with the reason), applied atomically in
-the post-set callback. Backends are built ahead (``preload_planners``), so a switch never stalls a
-cycle, and a cycle takes one snapshot of the active backend, so a plan is never half-switched.
+the post-set callback. The backends of ``preload_planners`` (default: all registered) are built, in
+that order, before the node subscribes to its inputs: the player (which waits for the planner's
+subscriptions) starts only then, so the first step never waits for a build and a switch to a
+preloaded backend lands on the next plan. A backend left out of the preload is built in the
+background on request (the switch is refused with a retry reason meanwhile; that warning is
+throttled). Every plan's status carries its provenance (backend, checkpoint hash, OcpConfig hash).
+A switch never stalls a cycle, and a cycle takes one snapshot of the active backend, so a plan is
+never half-switched.
 Bad input messages are rejected by ``msg_adapters`` (ValueError): logged (throttled), counted,
 reported in ``planner/status``; nothing is planned on them. The lead prediction (31 points) is
 received as raw CDR and read by ``msg_adapters.LeadCdrDecoder`` (~0.1 ms instead of ~0.8 ms for
@@ -38,6 +44,8 @@ from plannetx_ros.core.sim.runtime import (MISSING_LEAD_POLICIES, STALE_LEAD_POL
 from msg_adapters.topics import (CONTROLS, EGO_STATE, LEAD_PREDICTION, NAMESPACE, PLAN, PLANNER_NODE, PLANNER_STATUS,
                                  SPEED_LIMIT, interface_qos)
 
+from plannetx_ros.offline.provenance import planner_provenance
+
 from ._common import declare_ocp, descriptor, run_main
 
 BUILDING_REASON = "is being built; retry in a moment"
@@ -54,7 +62,8 @@ class PlannerNode(Node):
         d = self.declare_parameter
         d("planner", "mpc", descriptor("active backend; switchable at runtime", constraints=f"one of: {', '.join(names)}"))
         d("preload_planners", Parameter.Type.STRING_ARRAY,
-          descriptor("backends built at start-up in the background (empty = all registered)", read_only=True))
+          descriptor("backends built at start-up, in this order, before the node subscribes (empty = all registered)",
+                     read_only=True))
         d("max_input_age_s", 0.5, descriptor("lead prediction / speed limit older than this (ego stamp minus input "
                                              "stamp, s) is stale", float_range=(0.0, 3600.0)))
         d("stale_lead_policy", "brake", descriptor("what a stale lead prediction does",
@@ -76,7 +85,10 @@ class PlannerNode(Node):
         self._msgs = ma.PlanCdrBuffer(self.cfg.horizon, self.cfg.t_d, self.frame_id)
         self._lead_cdr = ma.LeadCdrDecoder(self.cfg.horizon, self.cfg.t_d)
         self.leads_fast = 0  # lead predictions read by the raw-CDR fast path (the rest: full path)
-        self.pool = BackendPool(self.cfg, self.runtime.planner, preload=tuple(preload) or names)
+        t_build = time.perf_counter()
+        self.pool = BackendPool(self.cfg, self.runtime.planner, preload=tuple(preload) or names, background=False)
+        self.get_logger().info(f"built {', '.join(self.pool.built())} in {time.perf_counter() - t_build:.2f} s")
+        self._provenance: dict[str, dict[str, str]] = {}
         self.inputs = InputBuffer(self.cfg, self.runtime)
         self.invalid_inputs = 0
         self.last_invalid = ""
@@ -132,7 +144,8 @@ class PlannerNode(Node):
                 # in the background and the client retries (`plannetx-ros swap` does)
                 raise ValueError(f"planner {changes['planner']!r} {BUILDING_REASON}")
         except ValueError as exc:
-            self.get_logger().warning(f"rejected parameter change {changes}: {exc}")
+            # a client retries a switch to a backend that is still being built: warn once per 5 s
+            self.get_logger().warning(f"rejected parameter change {changes}: {exc}", throttle_duration_sec=5.0)
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
@@ -242,7 +255,13 @@ class PlannerNode(Node):
         self.plans += 1
         extra = dict(decision.report)
         extra.update(self._counters(), event="plan", latency_s=time.monotonic() - t_recv)
+        extra.update(self._provenance_of(backend, planner))
         self.pub_status.publish(ma.status_to_msg(plan.status, stamp, backend, extra))
+
+    def _provenance_of(self, backend: str, planner: Any) -> dict[str, str]:
+        if backend not in self._provenance:
+            self._provenance[backend] = planner_provenance(planner, self.cfg)
+        return self._provenance[backend]
 
     def _counters(self) -> dict[str, Any]:
         return {"invalid_inputs": self.invalid_inputs, "last_invalid": self.last_invalid, "plans": self.plans,
