@@ -11,6 +11,7 @@ import yaml
 
 from plannetx_ros.cli import main
 from plannetx_ros.core.config import OcpConfig
+from plannetx_ros.core.constraints import HARD_TOL, SLACK_TOL
 from plannetx_ros.core.learning import dataset as ds
 from plannetx_ros.core.learning.checkpoint import read_checkpoint
 from plannetx_ros.core.learning.evaluate import evaluate_model
@@ -120,7 +121,7 @@ def test_shipped_backend_safe_on_odd_inputs(backend):
         assert not (plan.states.flags.writeable or plan.controls.flags.writeable)
         kept.append((plan, plan.states.copy(), plan.controls.copy()))
         np.testing.assert_allclose(plan.states[0], p.x0)
-        # the status tells the truth about the boxes and the speed limit
+        # the status tells the truth about every row (the one definition: core.constraints)
         X, c = plan.states, CFG
         lo, hi = np.array([c.v_min, c.a_min, c.j_min]), np.array([c.v_max, c.a_max, c.j_max])
         box = max(0.0, float(np.max(X[1:, 1:] - hi)), float(np.max(lo - X[1:, 1:])))
@@ -128,8 +129,9 @@ def test_shipped_backend_safe_on_odd_inputs(backend):
         vmax = np.where(X[1:, 0] < sl.s_change, sl.v_max_1, sl.v_max_2) if sl.has_change else sl.v_max_1
         limit = max(0.0, float(np.max(X[1:, 1] - vmax)))
         assert plan.status.max_violation == pytest.approx(max(box, limit), abs=1e-9)
-        assert ("speed limit" in plan.status.message) == (limit > 1e-3)
-        assert ("boxes" in plan.status.message) == (box > 1e-6)
+        assert ("speed limit" in plan.status.message) == (limit > HARD_TOL)
+        if plan.status.success:
+            assert box <= HARD_TOL and limit <= HARD_TOL and plan.status.max_slack <= SLACK_TOL
     for plan, states, controls in kept:  # later plans do not write into earlier ones (no shared buffers)
         np.testing.assert_array_equal(plan.states, states)
         np.testing.assert_array_equal(plan.controls, controls)
@@ -157,36 +159,3 @@ def test_fine_tune_from_checkpoint(tmp_path):
     with pytest.raises(ValueError, match="init_from"):
         train(TrainConfig(model="plannetx", width=32, depth=1, epochs=1, init_from=str(path),
                           out=str(tmp_path / "ft2")), CFG, data, data)
-
-
-def test_status_checks_in_c_equal_numpy():
-    """The learned planner's status numbers (slack, box and speed-limit violations) from the C
-    kernel's plx_check equal the numpy computation, on plans that violate each of them."""
-    from plannetx_ros.core.sampling import sample_problem
-
-    _shipped("plannetx")
-    native = make_planner("plannetx", CFG)
-    if native._c_check is None:
-        pytest.skip("no C compiler: the native kernel falls back to numpy")
-    rng = np.random.default_rng(3)
-    probs = [sample_problem(rng, CFG, overspeed=True)[0] for _ in range(60)]
-    probs += [PlanningProblem(x0=[-50.0, 60.0, 9.0, -9.0], speed_limit=(10.0, 40.0, -20.0)),
-              PlanningProblem(x0=[0.0, 30.0, 0.0, 0.0], lead=np.tile([8.0, 0.0, 0.0], (CFG.horizon + 1, 1)))]
-    seen = {"slack": 0, "box": 0, "limit": 0}
-    for p in probs:
-        x0, P = native._inputs(p)
-        X, U = native.predict(x0, P)
-        c = native._check(X, U, P, p.lead is not None)
-        saved, native._c_check = native._c_check, None
-        try:
-            ref = native._check(X, U, P, p.lead is not None)
-        finally:
-            native._c_check = saved
-        assert c[0] == ref[0] and np.allclose(c[1:], ref[1:], rtol=1e-9, atol=1e-9), (c, ref)
-        seen["slack"] += c[1] > 1e-3
-        seen["box"] += c[2] > 1e-6
-        seen["limit"] += c[3] > 1e-3
-    assert all(v > 0 for v in seen.values()), seen
-    bad = np.array(X)
-    bad[5, 2] = np.nan
-    assert native._check(bad, U, P, True)[0] is False

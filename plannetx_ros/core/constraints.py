@@ -22,8 +22,11 @@ import numpy as np
 from .config import OcpConfig
 from .types import PlanningProblem, SpeedLimit
 
-HARD_TOL = 1e-4    # SI units of the row: a hard row broken by more than this is a violation
-SLACK_TOL = 1e-3   # m: a safety-distance slack above this is a violation
+# Tolerances of a plan's check. Why these: the MPC meets its hard rows to ~1e-8 and reports a slack
+# above 1e-3 m only where it is unavoidable, so neither tolerance is one the MPC needs; a learned
+# plan within them is numerically on the boundary (1 mm/s, 1 mm/s^2, 1 mm/s^3; 1 cm of distance).
+HARD_TOL = 1e-3    # SI units of the row: a hard row broken by more than this is a violation
+SLACK_TOL = 1e-2   # m: a safety-distance slack above this is a violation
 _S_TOL = 1e-7      # m: position tolerance at the speed-limit change (s == s_change may take either limit)
 
 ROWS = ("v_min", "v_max", "a_min", "a_max", "j_min", "j_max", "speed_limit", "safety_distance")

@@ -10,11 +10,14 @@ Plans: states come from the exact dynamics roll-out of the predicted controls, s
 always dynamically consistent. For ``bc`` the plan is BC re-applied at every stage of its own
 roll-out (the paper only uses BC's first control). A non-finite network output (never seen, but
 possible far outside the training distribution) gives the safe braking plan with
-``success=False`` and ``fallback_used=True``. The plan is not checked against the constraints
-(the network imitates them); ``status.max_slack`` reports the largest safety-distance violation
-[m] of the plan against the given lead prediction, ``status.max_violation`` the largest violation
-of the v, a, j boxes and of the speed limit (the MPC's hard rows) [SI units], and the message says
-which. Checkpoints trained with ``project`` clamp every control so that the jerk box always holds
+``success=False`` and ``fallback_used=True``. Every plan is checked against the OCP's rows with
+:func:`plannetx_ros.core.constraints.check_plan` (the one definition the simulator uses too): it is
+``success=False`` whenever it breaks a hard row (v >= 0, the v/a/j boxes, the speed limit) by more
+than ``HARD_TOL`` or the safety distance by more than ``SLACK_TOL``, and the message names the rows
+and by how much; ``status.max_slack`` is the largest safety-distance violation [m],
+``status.max_violation`` the largest hard-row violation [SI units]. The plan is still returned:
+wrap the model in ``plannetx_safe`` for a plan that never breaks them. Problems are planned in their
+canonical form (:mod:`plannetx_ros.core.canonical`). Checkpoints trained with ``project`` clamp every control so that the jerk box always holds
 (and the acceleration box whenever the jerk box allows: see ``dynamics.project_control``).
 """
 from __future__ import annotations
@@ -27,7 +30,9 @@ from typing import Any, Optional
 
 import numpy as np
 
+from ..canonical import canonical_problem
 from ..config import OcpConfig
+from ..constraints import check_plan
 from ..types import Plan, PlanningProblem, PlanStatus
 from .fallback import braking_plan
 
@@ -80,22 +85,17 @@ class LearnedPlanner:
         self._params = problem_params
         self._fast = fast_model(self.model, np.float32 if dtype == "float32" else np.float64, keep,
                                 native=(engine == "native"))
-        self._box_lo = np.array([cfg.v_min, cfg.a_min, cfg.j_min])
-        self._box_hi = np.array([cfg.v_max, cfg.a_max, cfg.j_max])
-        # the status checks in C when the kernel is there (one call instead of ~20 numpy operations)
-        self._c_check = self._fast._lib if getattr(self._fast, "native", False) else None
-        self._c_cfg = np.array([cfg.a_brake, cfg.t_brake, cfg.d_min, cfg.v_min, cfg.a_min, cfg.j_min,
-                                cfg.v_max, cfg.a_max, cfg.j_max, 0.0])
-        self._c_out = np.zeros(4)
-        self._c_ptrs = (self._c_cfg.ctypes.data, self._c_out.ctypes.data)  # buffers live as long as self
 
     def reset(self) -> None:
         """Stateless: nothing to forget."""
 
-    def _inputs(self, problem: PlanningProblem) -> tuple[np.ndarray, np.ndarray]:
+    def _canonical(self, problem: PlanningProblem) -> PlanningProblem:
         if not isinstance(problem, PlanningProblem):
             raise ValueError(f"problem must be a PlanningProblem, got {type(problem).__name__}")
         problem.check_horizon(self.config.horizon)
+        return canonical_problem(problem, self.config)
+
+    def _inputs(self, problem: PlanningProblem) -> tuple[np.ndarray, np.ndarray]:
         return np.array(problem.x0, dtype=np.float64), self._params(problem, self.config)
 
     def predict(self, x0: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -114,57 +114,31 @@ class LearnedPlanner:
 
     def first_control(self, problem: PlanningProblem) -> float:
         """u_0 only [m/s^4] (the paper's policy time); ValueError on invalid input."""
-        x0, P = self._inputs(problem)
+        x0, P = self._inputs(self._canonical(problem))
         u = self._fast.first_control(x0, P)
         return u if np.isfinite(u) else float(braking_plan(self.config, x0)[1][0])
 
     def plan(self, problem: PlanningProblem) -> Plan:
         """The learned plan (see module docstring); raises ValueError on invalid input."""
         t0 = time.perf_counter()
+        problem = self._canonical(problem)
         x0, P = self._inputs(problem)
         X, U = self.predict(x0, P)
-        finite, slack, box, limit = self._check(X, U, P, problem.lead is not None)
-        if not finite:
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
             log.warning("%s: non-finite network output, braking plan", self.name)
             X, U = braking_plan(self.config, x0)
             status = PlanStatus(planner=self.name, success=False, solver_status="fallback",
                                 solve_time_s=time.perf_counter() - t0, fallback_used=True,
                                 message="safe braking plan: non-finite network output")
             return Plan(X, U, status)
-        problems = []
-        if slack > 1e-3:
-            problems.append(f"plan violates the safety distance by up to {slack:.3f} m")
-        if box > 1e-6:
-            problems.append(f"plan leaves the v/a/j boxes by up to {box:.3g}")
-        if limit > 1e-3:
-            problems.append(f"plan exceeds the speed limit by up to {limit:.3f} m/s")
-        status = PlanStatus(planner=self.name, success=True, solver_status="network",
-                            solve_time_s=time.perf_counter() - t0, message="; ".join(problems) or "ok",
-                            max_slack=slack, max_violation=max(0.0, box, limit))
+        check = check_plan(self.config, X, problem)
+        status = PlanStatus(planner=self.name, success=check.ok(), solver_status="network",
+                            solve_time_s=time.perf_counter() - t0, message=check.message() or "ok",
+                            max_slack=check.max_slack, max_violation=check.max_hard)
         n = self.config.horizon
         if X.shape == (n + 1, 4) and U.shape == (n,) and X.dtype == U.dtype == np.float64:
             return Plan._checked(X, U, status)  # finiteness checked above (X[0] = x0 is validated)
         return Plan(X, U, status)
-
-    def _check(self, X: np.ndarray, U: np.ndarray, P: np.ndarray, has_lead: bool) -> tuple[bool, float, float, float]:
-        """(all finite, max safety-distance slack >= 0 [m], max box violation, max speed-limit
-        violation) of a plan over stages 1..N; the lead is P's columns 0-1 (the problem's lead)."""
-        if self._c_check is not None and X.flags.c_contiguous and U.flags.c_contiguous and P.flags.c_contiguous:
-            self._c_cfg[9] = 1.0 if has_lead else 0.0
-            out = self._c_out
-            self._c_check.plx_check(U.shape[0], X.ctypes.data, U.ctypes.data, P.ctypes.data, *self._c_ptrs)
-            return bool(out[0]), max(0.0, float(out[1])) if has_lead else 0.0, float(out[2]), float(out[3])
-        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
-            return False, 0.0, 0.0, 0.0
-        c = self.config
-        s, v = X[1:, 0], X[1:, 1]
-        slack = 0.0
-        if has_lead:
-            need = np.maximum((v * v - P[1:, 1] ** 2) / (2 * c.a_brake) + v * c.t_brake, c.d_min)
-            slack = max(0.0, float(np.max(need - (P[1:, 0] - s))))
-        box = max(float(np.max(X[1:, 1:] - self._box_hi)), float(np.max(self._box_lo - X[1:, 1:])))
-        limit = float(np.max(v - np.where(s < P[1:, 5], P[1:, 3], P[1:, 4])))
-        return True, slack, box, limit
 
 
 def _factory(backend: str):

@@ -282,7 +282,7 @@ class MpcPlanner:
     def _warm_for(self, problem: PlanningProblem) -> Optional[tuple]:
         """The previous solution shifted by one stage, if it matches this problem's start."""
         res = self._warm_source(problem)
-        if res is None:
+        if res is None or res.warm is None:   # the casadi engine keeps no interior-point iterate
             return None
         U, E, T, L = res.warm
         # one stage earlier; the last stage repeated (flat per-stage blocks of 1, 10, 21, 21 values)

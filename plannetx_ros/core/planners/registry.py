@@ -64,3 +64,6 @@ register_planner("bc", "plannetx_ros.core.planners.learned:make_bc",
                  "behavioural cloning baseline (first control; plan = BC re-applied along its roll-out)")
 register_planner("plannetx_lu", "plannetx_ros.core.planners.learned:make_plannetx_lu",
                  "PlanNetX trained on the control-trajectory loss L^u (the paper's ablation)")
+register_planner("plannetx_safe", "plannetx_ros.core.planners.safe:make_plannetx_safe",
+                 "a learned planner (default plannetx) behind a safety filter: learned plan if it passes the "
+                 "OCP's rows, else the MPC, else the braking plan (time-budgeted)")

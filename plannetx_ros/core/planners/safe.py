@@ -1,0 +1,179 @@
+"""``plannetx_safe``: a learned planner behind a safety filter and a fallback chain.
+
+The paper names a safety filter as future work; a planner that is put in a car needs one. Per plan:
+
+1. the learned plan (any learned backend: ``model=``), accepted when it passes the check of the OCP's
+   rows (:func:`plannetx_ros.core.constraints.check_plan`: v >= 0, the v/a/j boxes, the speed limit,
+   the safety distance within ``SLACK_TOL``) -> ``solver_status="network"``;
+2. otherwise the MPC on the same problem (globally optimal; warm-started from its own previous
+   solution when that matches) -> ``solver_status="mpc_<its status>"``; its ``success`` is the MPC's
+   (False where a violation is unavoidable, with the MPC's reason);
+3. otherwise (the MPC failed, or did not answer within ``budget_s``) the braking plan ->
+   ``solver_status="braking"``, ``success=False``, ``fallback_used=True``.
+
+The status message always says which stage produced the plan and why the earlier ones were not
+used. Time budget: with ``budget_s > 0`` the MPC runs on a worker thread (the C solver releases the
+GIL) and the chain answers with the braking plan when it has not finished by ``budget_s`` after the
+call started; the late MPC result is discarded, and while that solve is still running a later call
+skips stage 2 (its status says so). ``budget_s = 0`` runs the MPC inline without a budget
+(deterministic: results do not depend on the machine's speed).
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import threading
+import time
+from typing import Any, Optional
+
+from ..canonical import canonical_problem
+from ..config import OcpConfig
+from ..types import Plan, PlanningProblem, PlanStatus
+from .fallback import braking_plan
+
+log = logging.getLogger(__name__)
+
+STAGES = ("network", "mpc", "braking")
+
+
+@dataclasses.dataclass(frozen=True)
+class SafeChainConfig:
+    """model: the learned backend that plans first (``plannetx``, ``plannetx_enc``, ``plannetx_lu``,
+    ``bc``); checkpoint: its checkpoint (None = shipped); engine: its inference engine; budget_s [s]:
+    the MPC stage's time budget from the start of the call (0 = none, inline); name: the backend name
+    in statuses."""
+
+    model: str = "plannetx"
+    checkpoint: Optional[str] = None
+    engine: str = "native"
+    budget_s: float = 0.1
+    name: str = "plannetx_safe"
+
+    def __post_init__(self) -> None:
+        from .learned import BACKENDS, ENGINES
+
+        if self.model not in BACKENDS:
+            raise ValueError(f"SafeChainConfig.model must be one of {BACKENDS}, got {self.model!r}")
+        if self.engine not in ENGINES:
+            raise ValueError(f"SafeChainConfig.engine must be one of {ENGINES}, got {self.engine!r}")
+        b = self.budget_s
+        if isinstance(b, bool) or not isinstance(b, (int, float)) or not (math.isfinite(b) and 0.0 <= b <= 10.0):
+            raise ValueError(f"SafeChainConfig.budget_s must be a number in [0, 10] s, got {b!r}")
+        object.__setattr__(self, "budget_s", float(b))
+
+
+class _MpcWorker:
+    """One background thread that solves MPC problems one at a time (the MPC is not re-entrant)."""
+
+    def __init__(self, mpc: Any) -> None:
+        self._mpc = mpc
+        self._lock = threading.Lock()
+        self._wake = threading.Condition(self._lock)
+        self._job: Optional[tuple[PlanningProblem, threading.Event, list]] = None
+        self._busy = False
+        self._thread = threading.Thread(target=self._run, name="plannetx_safe-mpc", daemon=True)
+        self._thread.start()
+
+    @property
+    def busy(self) -> bool:
+        return self._busy
+
+    def submit(self, problem: PlanningProblem) -> tuple[threading.Event, list]:
+        done, box = threading.Event(), []
+        with self._lock:
+            self._busy = True
+            self._job = (problem, done, box)
+            self._wake.notify()
+        return done, box
+
+    def _run(self) -> None:
+        while True:
+            with self._lock:
+                while self._job is None:
+                    self._wake.wait()
+                problem, done, box = self._job
+                self._job = None
+            try:
+                box.append(self._mpc.plan(problem))
+            except Exception as exc:  # the MPC never raises on valid input; report it rather than die
+                box.append(exc)
+            with self._lock:
+                self._busy = False
+            done.set()
+
+
+class SafePlanner:
+    """The fallback chain as a ``Planner`` (see the module docstring). Built once: loads the model and
+    the MPC solver."""
+
+    def __init__(self, cfg: OcpConfig, chain: SafeChainConfig) -> None:
+        from .learned import LearnedPlanner
+        from .mpc import MpcPlanner
+
+        self.config = cfg
+        self.chain = chain
+        self.name = chain.name
+        self.learned = LearnedPlanner(cfg, chain.model, checkpoint=chain.checkpoint, engine=chain.engine)
+        self.mpc = MpcPlanner(cfg)
+        self._worker = _MpcWorker(self.mpc) if chain.budget_s > 0 else None
+        self.stage_counts = {s: 0 for s in STAGES}
+
+    def reset(self) -> None:
+        """Forget the MPC's warm start (the learned model is stateless)."""
+        if self._worker is None or not self._worker.busy:
+            self.mpc.reset()
+
+    def plan(self, problem: PlanningProblem) -> Plan:
+        """The first acceptable plan of the chain; ValueError on invalid input."""
+        t0 = time.perf_counter()
+        first = self.learned.plan(problem)       # validates the problem
+        if first.status.success:
+            return self._emit(first, t0, "network", first.status.message, success=True)
+        why = f"learned plan rejected ({first.status.message})"
+        problem = canonical_problem(problem, self.config)
+        second, late = self._mpc(problem, t0)
+        if second is not None and not second.status.fallback_used:
+            st = second.status
+            return self._emit(second, t0, "mpc", f"{why}; MPC plan: {st.message}", success=st.success,
+                              solver_status=f"mpc_{st.solver_status}")
+        reason = late or f"MPC failed ({second.status.message if second is not None else 'no plan'})"
+        states, controls = braking_plan(self.config, problem.x0)
+        status = PlanStatus(planner=self.name, success=False, solver_status="braking",
+                            solve_time_s=time.perf_counter() - t0, fallback_used=True,
+                            message=f"safe braking plan: {why}; {reason}")
+        self.stage_counts["braking"] += 1
+        log.warning("%s: %s", self.name, status.message)
+        return Plan(states, controls, status)
+
+    def _mpc(self, problem: PlanningProblem, t0: float) -> tuple[Optional[Plan], str]:
+        """(the MPC's plan or None, why there is none: '' when it answered)."""
+        if self._worker is None:
+            return self.mpc.plan(problem), ""
+        if self._worker.busy:
+            return None, "MPC still busy with an earlier problem that ran over the budget"
+        done, box = self._worker.submit(problem)
+        remaining = self.chain.budget_s - (time.perf_counter() - t0)
+        if not done.wait(max(remaining, 0.0)):
+            return None, f"MPC did not answer within the budget of {self.chain.budget_s * 1e3:.0f} ms"
+        result = box[0]
+        if isinstance(result, Exception):
+            return None, f"MPC raised {type(result).__name__}: {result}"
+        return result, ""
+
+    def _emit(self, plan: Plan, t0: float, stage: str, message: str, success: bool,
+              solver_status: str = "network") -> Plan:
+        self.stage_counts[stage] += 1
+        st = plan.status
+        status = dataclasses.replace(st, planner=self.name, success=success, solver_status=solver_status,
+                                     solve_time_s=time.perf_counter() - t0, message=f"stage {stage}: {message}")
+        return Plan._checked(plan.states.copy(), plan.controls.copy(), status)
+
+
+def make_plannetx_safe(cfg: OcpConfig, **kwargs: Any) -> SafePlanner:
+    """Factory registered as ``plannetx_safe`` (options: the fields of :class:`SafeChainConfig`)."""
+    names = {f.name for f in dataclasses.fields(SafeChainConfig)}
+    bad = sorted(set(kwargs) - names)
+    if bad:
+        raise ValueError(f"plannetx_safe planner: unknown option(s) {bad}; valid options: {sorted(names)}")
+    return SafePlanner(cfg, SafeChainConfig(**kwargs))

@@ -1,0 +1,252 @@
+"""The OCP's rows and their check (core.constraints), canonical problems, the braking plan, honest
+learned statuses and the ``plannetx_safe`` fallback chain."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from plannetx_ros.core.canonical import canonical_problem
+from plannetx_ros.core.config import OcpConfig
+from plannetx_ros.core.constraints import HARD_TOL, ROWS, SLACK_TOL, check_plan, safety_distance
+from plannetx_ros.core.dynamics import rollout
+from plannetx_ros.core.planners import make_planner
+from plannetx_ros.core.planners.fallback import braking_plan
+from plannetx_ros.core.planners.learned import shipped_checkpoint
+from plannetx_ros.core.prediction import predict_lead
+from plannetx_ros.core.sampling import sample_problem
+from plannetx_ros.core.types import PlanningProblem
+
+CFG = OcpConfig()
+N = CFG.horizon
+
+
+def _cruise(v: float, s0: float = 0.0) -> np.ndarray:
+    """States (N+1, 4) at constant speed v from s0."""
+    t = np.arange(N + 1) * CFG.t_d
+    return np.stack([s0 + v * t, np.full(N + 1, v), np.zeros(N + 1), np.zeros(N + 1)], axis=1)
+
+
+# ------------------------------------------------------------------------------------------ rows
+def test_safety_distance_formula():
+    assert safety_distance(CFG, 20.0, 10.0) == pytest.approx((400 - 100) / 10.0 + 20.0)
+    assert safety_distance(CFG, 0.0, 10.0) == CFG.d_min
+    np.testing.assert_allclose(safety_distance(CFG, np.array([0.0, 20.0]), np.array([10.0, 10.0])), [2.5, 50.0])
+
+
+@pytest.mark.parametrize("row,edit,expect", [
+    ("v_min", lambda X: X.__setitem__((7, 1), -0.25), 0.25),
+    ("v_max", lambda X: X.__setitem__((7, 1), CFG.v_max + 0.5), 0.5),
+    ("a_min", lambda X: X.__setitem__((3, 2), CFG.a_min - 0.3), 0.3),
+    ("a_max", lambda X: X.__setitem__((3, 2), CFG.a_max + 0.2), 0.2),
+    ("j_min", lambda X: X.__setitem__((30, 3), CFG.j_min - 1.5), 1.5),
+    ("j_max", lambda X: X.__setitem__((1, 3), CFG.j_max + 2.0), 2.0),
+])
+def test_check_plan_names_each_hard_row(row, edit, expect):
+    X = _cruise(10.0)
+    edit(X)
+    c = check_plan(CFG, X, PlanningProblem(X[0]))
+    assert c.violation[row] == pytest.approx(expect)
+    also = {"v_max": "speed_limit"}.get(row)   # the default limit equals v_max
+    assert all(v == 0.0 for r, v in c.violation.items() if r not in (row, also))
+    assert not c.ok() and c.broken()[0][0] == row and c.message()
+    assert c.max_hard == pytest.approx(expect) and c.max_slack == 0.0
+
+
+def test_check_plan_speed_limit_and_distance_by_hand():
+    X = _cruise(20.0)                      # s_k = 4 k
+    # limit 25 before s = 40, 15 after: stages with s > 40 (k >= 11) exceed by 5 m/s
+    c = check_plan(CFG, X, PlanningProblem(X[0], None, (25.0, 15.0, 40.0)))
+    assert c.violation["speed_limit"] == pytest.approx(5.0) and "speed limit" in c.message()
+    # a change the plan never reaches: no violation
+    c2 = check_plan(CFG, X, PlanningProblem(X[0], None, (25.0, 15.0, 200.0)))
+    assert c2.violation["speed_limit"] == 0.0
+    # a lead standing 30 m ahead: need at v = 20, vl = 0 is 40 + 20 = 60 m; the gap shrinks by 4 m a stage
+    lead = np.tile([30.0, 0.0, 0.0], (N + 1, 1))
+    c3 = check_plan(CFG, X, PlanningProblem(X[0], lead, (36.0, 36.0, math.inf)))
+    gaps = 30.0 - X[1:, 0]
+    assert c3.max_slack == pytest.approx(float(np.max(60.0 - gaps)))
+    assert not c3.ok() and "safety distance" in c3.message()
+    c4 = check_plan(CFG, X, PlanningProblem(X[0], lead + [1e3, 0, 0], (36.0, 36.0, math.inf)))
+    assert c4.ok() and c4.message() == ""
+    assert set(c4.violation) == set(ROWS)
+
+
+def test_check_plan_non_finite():
+    X = _cruise(10.0)
+    X[4, 2] = np.nan
+    c = check_plan(CFG, X, PlanningProblem(_cruise(10.0)[0]))
+    assert not c.finite and not c.ok() and "not finite" in c.message()
+
+
+# ------------------------------------------------------------------------------------- canonical
+def test_canonical_forms_keep_the_mpc_optimum():
+    mpc = make_planner("mpc", CFG, warm_start=False)
+    x0 = np.array([100.0, 15.0, 0.5, 0.0])
+    cases = [
+        (PlanningProblem(x0, None, (10.0, 20.0, 60.0)), (20.0, 20.0, math.inf), False),    # change passed
+        (PlanningProblem(x0, None, (20.0, 10.0, 2000.0)), (20.0, 20.0, math.inf), False),  # out of reach
+        (PlanningProblem(x0, None, (50.0, 50.0, math.inf)), (CFG.v_max, CFG.v_max, math.inf), False),
+        (PlanningProblem(x0, predict_lead(100.0 + 900.0, 10.0, 0.0, N, CFG.t_d, CFG.t_acc), (30.0, 30.0, math.inf)),
+         (30.0, 30.0, math.inf), True),                                                    # lead out of reach
+    ]
+    for p, limit, lead_removed in cases:
+        q = canonical_problem(p, CFG)
+        assert q.speed_limit.as_tuple() == limit
+        assert (q.lead is None) == (lead_removed or p.lead is None)
+        a, b = mpc.plan(p), mpc.plan(q)
+        np.testing.assert_allclose(a.states, b.states, atol=1e-5)
+    p = PlanningProblem(x0, predict_lead(140.0, 10.0, 0.0, N, CFG.t_d, CFG.t_acc), (30.0, 20.0, 150.0))
+    assert canonical_problem(p, CFG) is p    # nothing applies: the same object
+
+
+# ---------------------------------------------------------------------------------------- braking
+def test_braking_plan_never_reverses_and_stops_exactly():
+    rng = np.random.default_rng(0)
+    for i in range(400):
+        v0 = rng.uniform(0.0, 3.0) if i % 2 else rng.uniform(0.0, CFG.v_max)
+        x0 = np.array([0.0, v0, rng.uniform(CFG.a_min, CFG.a_max), rng.uniform(CFG.j_min, CFG.j_max)])
+        X, U = braking_plan(CFG, x0)
+        np.testing.assert_allclose(rollout(x0, U, CFG.t_d), X, atol=1e-9)
+        assert X[:, 1].min() >= 0.0
+        stopped = np.flatnonzero(X[:, 1] == 0.0)
+        if v0 >= 2.0 and x0[2] >= -3.0:   # a feasible start: the boxes hold; once stopped it stands still
+            if stopped.size:
+                assert np.all(X[stopped[0]:, 1:] == 0.0)
+            assert X[1:, 2].min() >= CFG.a_min - 1e-9 and np.abs(X[1:, 3]).max() <= CFG.j_max + 1e-9
+    X, _ = braking_plan(CFG, np.array([0.0, 1.0, 0.0, 0.0]))
+    assert X[-1, 1] == 0.0   # a slow start stops within the horizon
+
+
+# ---------------------------------------------------------------------------- learned and chain
+def _need_shipped():
+    if not shipped_checkpoint("plannetx").exists():
+        pytest.skip("no shipped plannetx checkpoint in plannetx_ros/models")
+
+
+def test_learned_status_is_honest_on_random_problems():
+    _need_shipped()
+    planner = make_planner("plannetx", CFG)
+    rng = np.random.default_rng(5)
+    seen_bad = 0
+    for _ in range(200):
+        p, _ = sample_problem(rng, CFG, overspeed=True)
+        plan = planner.plan(p)
+        c = check_plan(CFG, plan.states, p)
+        assert plan.status.success == c.ok()
+        if not c.ok():
+            seen_bad += 1
+            assert plan.status.message == c.message()
+    assert seen_bad > 0   # the distribution includes infeasible starts: some plans must be flagged
+    huge = PlanningProblem([1e300, 30.0, 0.0, 0.0], np.tile([1e300 + 50.0, 30.0, 0.0], (N + 1, 1)))
+    assert not planner.plan(huge).status.success
+
+
+class _Fixed:
+    """A stand-in learned model with a fixed answer, injected through the chain's public attribute."""
+
+    def __init__(self, real, mode):
+        self.real, self.mode = real, mode
+
+    def plan(self, problem):
+        import dataclasses as dc
+
+        plan = self.real.plan(problem)
+        if self.mode == "nan":
+            X, U = braking_plan(CFG, problem.x0)
+            from plannetx_ros.core.types import Plan, PlanStatus
+            return Plan(X, U, PlanStatus("plannetx", False, "fallback", 0.0, fallback_used=True,
+                                         message="safe braking plan: non-finite network output"))
+        if self.mode == "violate":
+            return dc.replace(plan, status=dc.replace(plan.status, success=False,
+                                                      message="safety distance broken by up to 3.000 m"))
+        return plan
+
+
+def test_chain_stages_each_forced():
+    _need_shipped()
+    chain = make_planner("plannetx_safe", CFG, budget_s=0.0)
+    real = chain.learned
+    p = PlanningProblem([0.0, 20.0, 0.0, 0.0], predict_lead(60.0, 20.0, 0.0, N, CFG.t_d, CFG.t_acc))
+    chain.learned = _Fixed(real, "violate")
+    plan = chain.plan(p)
+    assert plan.status.solver_status.startswith("mpc_") and plan.status.success
+    assert "learned plan rejected" in plan.status.message and "stage mpc" in plan.status.message
+    chain.learned = _Fixed(real, "nan")
+    assert chain.plan(p).status.solver_status.startswith("mpc_")
+    # an MPC that fails: the braking plan, success False, and the status says why
+    plan = make_broken_mpc_chain(real).plan(p)
+    assert plan.status.solver_status == "braking" and not plan.status.success and plan.status.fallback_used
+    assert "MPC" in plan.status.message and plan.states[:, 1].min() >= 0.0
+    chain.learned = real
+    ok = chain.plan(PlanningProblem([0.0, 20.0, 0.0, 0.0], None, (20.0, 20.0, math.inf)))
+    assert ok.status.solver_status in ("network", "mpc_optimal")
+
+
+class _FailingMpc:
+    name = "mpc"
+
+    def plan(self, problem):
+        X, U = braking_plan(CFG, problem.x0)
+        from plannetx_ros.core.types import Plan, PlanStatus
+        return Plan(X, U, PlanStatus("mpc", False, "fallback", 0.0, fallback_used=True,
+                                     message="safe braking plan: convex solve: max_iter"))
+
+    def reset(self):
+        pass
+
+
+class _SlowMpc(_FailingMpc):
+    def plan(self, problem):
+        import time
+        time.sleep(0.3)
+        return super().plan(problem)
+
+
+def make_broken_mpc_chain(real, mpc=None, budget_s=0.0):
+    chain = make_planner("plannetx_safe", CFG, budget_s=budget_s)
+    chain.learned = _Fixed(real, "violate")
+    if budget_s > 0:
+        chain._worker._mpc = mpc or _FailingMpc()
+    chain.mpc = mpc or _FailingMpc()
+    return chain
+
+
+def test_chain_budget_gives_braking_plan_in_time():
+    _need_shipped()
+    import time
+
+    real = make_planner("plannetx", CFG)
+    chain = make_broken_mpc_chain(real, _SlowMpc(), budget_s=0.05)
+    p = PlanningProblem([0.0, 20.0, 0.0, 0.0], predict_lead(60.0, 20.0, 0.0, N, CFG.t_d, CFG.t_acc))
+    t0 = time.perf_counter()
+    plan = chain.plan(p)
+    assert time.perf_counter() - t0 < 0.25
+    assert plan.status.solver_status == "braking" and "budget" in plan.status.message
+    again = chain.plan(p)                   # the slow solve is still running: stage 2 is skipped
+    assert again.status.solver_status == "braking" and "busy" in again.status.message
+
+
+def test_chain_never_accepts_a_broken_plan():
+    _need_shipped()
+    chain = make_planner("plannetx_safe", CFG, budget_s=0.0)
+    rng = np.random.default_rng(11)
+    for _ in range(150):
+        p, _ = sample_problem(rng, CFG, overspeed=True)
+        plan = chain.plan(p)
+        c = check_plan(CFG, plan.states, p)
+        if plan.status.success:
+            assert c.max_hard <= max(HARD_TOL, 1e-4) and c.max_slack <= SLACK_TOL, plan.status.message
+        assert np.all(np.isfinite(plan.states))
+
+
+def test_mpc_casadi_near_standstill():
+    from plannetx_ros.core.sampling import next_step_problem
+
+    mpc = make_planner("mpc_casadi", CFG)
+    p = PlanningProblem(np.array([0.0, 0.5, -1.0, 0.0]), predict_lead(8.0, 0.0, 0.0, N, CFG.t_d, CFG.t_acc))
+    for _ in range(3):
+        plan = mpc.plan(p)
+        assert not plan.status.fallback_used, plan.status.message
+        p = next_step_problem(p, plan.states, CFG.t_d)
