@@ -1,4 +1,5 @@
-"""`plannetx-ros bag-info PATH`: topics, types, counts, duration and planner switches (read with rosbags)."""
+"""`plannetx-ros bag-info PATH`: topics, types, counts, duration, planner switches and provenance (read
+with rosbags); a path that is not a readable bag gets one line saying what is wrong."""
 from __future__ import annotations
 
 import argparse
@@ -19,7 +20,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({"path": info.path, "duration_s": info.duration_s, "messages": info.total,
                           "topics": {t: {"type": ty, "count": c} for t, (ty, c) in info.topics.items()},
-                          "switches": [{"stamp_ns": s, "switch": w} for s, w in info.switches]}, indent=2))
+                          "switches": [{"stamp_ns": s, "switch": w} for s, w in info.switches],
+                          "backends": {b: info.backends.count(b) for b in dict.fromkeys(info.backends)},
+                          "custom_data": info.custom}, indent=2))
     else:
         print(info.format())
     return 0

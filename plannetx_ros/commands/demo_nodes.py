@@ -9,11 +9,11 @@ import argparse
 import json
 import math
 import os
-import shutil
 import time
 from pathlib import Path
 
 DEFAULT_SCENARIOS = "braking_0,speed_limit_down_0,cut_in_1"
+OWNED = ("bags", "logs", "compare", "summary.md", "summary.json")  # what a run writes into --out
 
 
 def _loads(name: str) -> bool:
@@ -35,7 +35,8 @@ def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--swap-to", default="auto", help="comma-separated swap targets (auto: brake, plus plannetx if it loads)")
     p.add_argument("--step-period", type=float, default=0.03, help="lockstep pacing, wall s per step (so the swap lands mid-run)")
     p.add_argument("--domain-id", type=int, default=int(os.environ.get("PLANNETX_DEMO_DOMAIN", "57")))
-    p.add_argument("--keep", action="store_true", help="keep an existing output folder's content")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the output folder if an earlier demo-nodes run wrote it (anything else is refused)")
     p.set_defaults(func=run)
 
 
@@ -50,10 +51,13 @@ def run(args: argparse.Namespace) -> int:
     scenarios = [parse_scenario(s.strip(), None, cfg) for s in args.scenarios.split(",") if s.strip()]
     targets = [t for t in args.swap_to.split(",") if t] if args.swap_to != "auto" else \
         ["brake"] + (["plannetx"] if _loads("plannetx") else [])
+    from ..offline.bagfile import mark_output, prepare_output
+
     out: Path = args.out
-    if out.exists() and not args.keep:
-        shutil.rmtree(out)
-    (out / "bags").mkdir(parents=True, exist_ok=True)
+    # refuses anything this command did not write; --overwrite removes only what it writes
+    prepare_output(out, args.overwrite, "output folder", OWNED)
+    mark_output(out, "demo-nodes")
+    (out / "bags").mkdir()
     runs = []
     t_start = time.monotonic()
     for sc in scenarios:
@@ -61,8 +65,6 @@ def run(args: argparse.Namespace) -> int:
         for initial, target in plan:
             label = f"{sc.name}__{initial}" + (f"_to_{target}" if target else "")
             bag = out / "bags" / label
-            if bag.exists():
-                shutil.rmtree(bag)
             t_swap = round(sc.duration_s / 2 / cfg.t_d) * cfg.t_d
             swap = SwapAt(args.domain_id, t_swap, target) if target else None
             t0 = time.monotonic()

@@ -23,14 +23,31 @@ from msg_adapters.topics import NODES, fq
 
 
 def params_dir() -> Path:
-    """The params folder: $PLANNETX_PARAMS_DIR, the source checkout, or <prefix>/share/plannetx_ros/params."""
+    """The params folder: $PLANNETX_PARAMS_DIR, the source checkout, the package's share folder found
+    through the ament index (a colcon install: ``<install>/share/plannetx_ros/params``), or
+    ``<python prefix>/share/plannetx_ros/params`` (pip). ValueError naming the places tried when none
+    holds ``ocp.yaml`` (the nodes would otherwise start silently without their parameters)."""
     env = os.environ.get("PLANNETX_PARAMS_DIR")
     if env:
+        if not (Path(env) / "ocp.yaml").exists():
+            raise ValueError(f"PLANNETX_PARAMS_DIR={env} holds no ocp.yaml")
         return Path(env)
-    here = Path(__file__).resolve().parents[2] / "params"
-    if (here / "ocp.yaml").exists():
-        return here
-    return Path(sys.prefix) / "share" / "plannetx_ros" / "params"
+    tried = [Path(__file__).resolve().parents[2] / "params"]
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+        try:
+            tried.append(Path(get_package_share_directory("plannetx_ros")) / "params")
+        except (PackageNotFoundError, OSError, ValueError):
+            pass
+    except ImportError:
+        pass
+    tried.append(Path(sys.prefix) / "share" / "plannetx_ros" / "params")
+    for d in tried:
+        if (d / "ocp.yaml").exists():
+            return d
+    raise ValueError("no params folder with ocp.yaml found (tried " + ", ".join(str(d) for d in tried)
+                     + "); set PLANNETX_PARAMS_DIR or source the colcon install's setup script")
 
 
 def ros_env(domain_id: int, base: Optional[Mapping[str, str]] = None) -> dict[str, str]:
@@ -139,13 +156,31 @@ class NodeGroup:
         self.stop()
 
 
+class LoopResult(dict):
+    """Exit codes {node: rc}; ``problems`` lists why the run is not a complete one (a node died, the
+    scenario was cut off by the timeout or a signal); empty for a clean run."""
+
+    def __init__(self, codes: Mapping[str, int], problems: Sequence[str]) -> None:
+        super().__init__(codes)
+        self.problems = list(problems)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems and all(rc in (0, -signal.SIGINT, 130) for rc in self.values())
+
+
+# The logger stops first (it drains until every topic is quiet): samples it has not taken yet are
+# lost when their publisher's process exits.
+STOP_ORDER = (NODES[0], NODES[2], NODES[1])
+
+
 def run_loop(domain_id: int, scenario: str, seed: int, planner: str, bag: Optional[Path], mode: str = "lockstep",
              preload: Sequence[str] = (), extra: Optional[Mapping[str, Mapping[str, Any]]] = None,
              log_dir: Optional[Path] = None, exit_on_done: bool = True, timeout: Optional[float] = None,
              on_started: Any = None) -> dict[str, int]:
     """Start logger (if ``bag``), planner and player; wait for the player (or a stop signal / ``timeout``
     wall seconds); stop the rest. ``on_started(group)`` runs once all are started (e.g. to swap).
-    Returns the exit codes."""
+    Returns a :class:`LoopResult` (the exit codes, and the problems: a node that died, a cut-off run)."""
     extra = extra or {}
     stop = {"sig": None}
 
@@ -169,16 +204,28 @@ def run_loop(domain_id: int, scenario: str, seed: int, planner: str, bag: Option
             on_started(group)
         t_end = None if timeout is None else time.monotonic() + timeout
         player = group.procs["scenario_player"]
+        problems: list[str] = []
         while stop["sig"] is None and player.poll() is None:
-            if any(p.poll() is not None for n, p in group.procs.items() if n != "scenario_player"):
-                break  # planner or logger died: stop everything
+            died = [n for n, p in group.procs.items() if n != "scenario_player" and p.poll() is not None]
+            if died:  # planner or logger died: stop everything
+                problems += [f"{n} exited (code {group.procs[n].returncode}) before the scenario ended" for n in died]
+                break
             if t_end is not None and time.monotonic() > t_end:
+                problems.append(f"the scenario was cut off after {timeout:g} s (timeout)")
                 break
             try:
                 player.wait(0.1)
             except subprocess.TimeoutExpired:
                 pass
-        return group.stop()
+        if stop["sig"] is not None and player.poll() is None and exit_on_done:
+            problems.append(f"the scenario was cut off by signal {signal.Signals(stop['sig']).name}")
+        rcs = group.stop(order=STOP_ORDER)
+        if rcs.get("scenario_player") not in (0, None) and not problems:
+            problems.append(f"scenario_player exited with code {rcs['scenario_player']}")
+        for n, rc in rcs.items():
+            if n != "scenario_player" and rc not in (0, -signal.SIGINT, 130):
+                problems.append(f"{n} exited with code {rc}")
+        return LoopResult(rcs, problems)
     finally:
         group.stop()
         for s, h in old.items():
@@ -202,15 +249,28 @@ def register(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     if shutil.which("scenario_player") is None and not (Path(sys.executable).parent / "scenario_player").exists():
         print("note: console scripts not found next to python; using `python -m`", file=sys.stderr)
+    from ..offline import check_bag, run_summary
+
     bag = None
+    params_dir()  # fail now, in one line, when the parameters cannot be found
     if not args.no_logger:
         bag = args.bag or Path("bags") / time.strftime("plannetx_%Y%m%d_%H%M%S")
         if bag.exists():
             raise ValueError(f"bag folder {bag} already exists")
     preload = [s for s in args.preload.split(",") if s]
-    rcs = run_loop(args.domain_id, args.scenario, args.seed, args.planner, bag, args.mode, preload,
-                   {"scenario_player": {"min_step_period_s": args.step_period}}, exit_on_done=not args.keep_running)
-    print("exit codes: " + ", ".join(f"{n}={rc}" for n, rc in rcs.items()))
+    result = run_loop(args.domain_id, args.scenario, args.seed, args.planner, bag, args.mode, preload,
+                      {"scenario_player": {"min_step_period_s": args.step_period}}, exit_on_done=not args.keep_running)
+    print("exit codes: " + ", ".join(f"{n}={rc}" for n, rc in result.items()))
+    for p in result.problems:
+        print(f"problem: {p}", file=sys.stderr)
     if bag is not None and bag.exists():
+        try:
+            check_bag(bag)
+        except ValueError as exc:
+            print(f"bag: {exc}", file=sys.stderr)
+            return 1
+        if not run_summary(bag).done:
+            print("problem: the bag ends before the scenario did (cut off)", file=sys.stderr)
+            return 1
         print(f"bag: {bag}  (inspect with `plannetx-ros bag-info {bag}`)")
-    return 0 if all(rc in (0, -signal.SIGINT, 130) for rc in rcs.values()) else 1
+    return 0 if result.ok else 1

@@ -33,6 +33,9 @@ from msg_adapters.topics import (CLOCK, CONTROLS, EGO_STATE, LEAD_PREDICTION, LO
 from ._common import declare_ocp, descriptor, run_main
 
 
+LOGGER_CONFIRM_S = 5.0  # wall s: the longest the player waits at its end for the logger to report its messages
+
+
 class ScenarioPlayerNode(Node):
     """Thin shell around ``ClosedLoopSim`` (plannetx_ros.core.sim)."""
 
@@ -74,6 +77,9 @@ class ScenarioPlayerNode(Node):
         self.pub_status = self.create_publisher(DiagnosticArray, SCENARIO_STATUS, qos)
         self._controls_sub = self.create_subscription(JointTrajectory, CONTROLS, self._on_controls, qos)
         self._logger_ready = not self.config.wait_for_logger
+        self._logger_counts: dict[str, int] = {}  # what mcap_logger/status says it recorded, per topic
+        self.published: dict[str, int] = {}       # what this node published, per fully qualified topic
+        self._finished_at = 0.0
         if self.config.wait_for_logger:
             self._logger_sub = self.create_subscription(DiagnosticArray, LOGGER_STATUS, self._on_logger_status,
                                                         logger_status_qos())
@@ -101,6 +107,7 @@ class ScenarioPlayerNode(Node):
         try:
             values, _ = ma.msg_to_status(msg, ma.LOGGER_STATUS_NAME)
             self._logger_ready = int(values["connected"]) >= int(values["topics"])
+            self._logger_counts = {k[len("count:"):]: int(v) for k, v in values.items() if k.startswith("count:")}
         except (ValueError, KeyError):
             pass
 
@@ -140,6 +147,8 @@ class ScenarioPlayerNode(Node):
         self.pub_lead.publish(ma.lead_to_msg(obs.lead, stamp, self.cfg.t_d, self.config.frame_id))
         self.pub_limit.publish(ma.speed_limit_to_msg(obs.speed_limit))
         self.pub_ego.publish(ma.state_to_msg(obs.x0, stamp, self.config.frame_id))
+        for pub in (self.pub_clock, self.pub_lead, self.pub_limit, self.pub_ego):
+            self.published[pub.topic_name] = self.published.get(pub.topic_name, 0) + 1
         self._await = stamp
         self._tries += 1
         self._last_pub = time.monotonic()
@@ -161,6 +170,7 @@ class ScenarioPlayerNode(Node):
                   "last_event": self.last_event}
         msg = "done" if self.sim.done else f"step {self.sim.k}/{self.sim.n_steps}"
         self.pub_status.publish(ma.diagnostic_msg(ma.PLAYER_STATUS_NAME, self.stamp_ns(), level, msg, values))
+        self.published[self.pub_status.topic_name] = self.published.get(self.pub_status.topic_name, 0) + 1
 
     # ------------------------------------------------------------------ closing the loop
     def _on_controls(self, msg: JointTrajectory) -> None:
@@ -228,13 +238,28 @@ class ScenarioPlayerNode(Node):
             self._watchdog.cancel()
         self.running = False
         self.finished = True
+        self._finished_at = time.monotonic()
         s = self.sim.result().summary()
         self.get_logger().info(f"scenario {self.scenario.name} done: {self.sim.n_steps} steps, collision={s['collision']}, "
                                f"min gap {s['min_gap_m']:.2f} m, timeouts {self.timeouts}")
 
     def done(self) -> bool:
-        """True once the scenario finished and exit_on_done is set (main() then returns)."""
-        return self.finished and self.config.exit_on_done
+        """True once the scenario finished and exit_on_done is set (main() then returns); with
+        wait_for_logger, only once the logger reports every message this node published (samples a
+        subscriber has not taken yet are lost when their publisher's process exits), or after
+        ``LOGGER_CONFIRM_S``."""
+        if not (self.finished and self.config.exit_on_done):
+            return False
+        if not self.config.wait_for_logger:
+            return True
+        missing = {t: n - self._logger_counts[t] for t, n in self.published.items()
+                   if t in self._logger_counts and self._logger_counts[t] < n}
+        if not missing:
+            return True
+        if time.monotonic() - self._finished_at > LOGGER_CONFIRM_S:
+            self.get_logger().warning(f"exiting although the logger has not reported {missing} message(s) yet")
+            return True
+        return False
 
 
 def main(args: Optional[list[str]] = None) -> int:

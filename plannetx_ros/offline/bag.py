@@ -1,20 +1,27 @@
-"""Bag inspection and per-run summaries, read with ``rosbags.highlevel.AnyReader``.
+"""Bag inspection and per-run data, read with ``rosbags.highlevel.AnyReader`` (an independent reader).
 
-Works on a rosbag2 folder (``metadata.yaml`` + MCAP) or a bare ``.mcap`` file. Message fields are
-decoded by ``msg_adapters`` (which accept rosbags' message objects as well as rclpy's).
+Works on a rosbag2 folder (``metadata.yaml`` + MCAP files) or a bare ``.mcap`` file; a path that is
+not a readable bag raises a one-line ``ValueError`` (:func:`plannetx_ros.offline.bagfile.check_bag`).
+Message fields are decoded by ``msg_adapters`` (which accept rosbags' message objects as well as rclpy's).
 """
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from pathlib import Path
 from typing import Any, Iterator, Optional, Sequence
 
 import numpy as np
+import yaml
 
 import msg_adapters as ma
-from msg_adapters.topics import (EGO_STATE_TOPIC, LEAD_PREDICTION_TOPIC, PLANNER_STATUS_TOPIC, SCENARIO_STATUS_TOPIC,
-                                 SPEED_LIMIT_TOPIC)
+from msg_adapters.topics import (CONTROLS_TOPIC, EGO_STATE_TOPIC, LEAD_PREDICTION_TOPIC, PLAN_TOPIC,
+                                 PLANNER_STATUS_TOPIC, SCENARIO_STATUS_TOPIC, SPEED_LIMIT_TOPIC)
+
+from plannetx_ros.core.types import SpeedLimit
+
+from .bagfile import METADATA, check_bag
 
 
 def _reader(path: Path):
@@ -24,18 +31,38 @@ def _reader(path: Path):
     return AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_JAZZY))
 
 
+def read_raw(path: str | Path, topics: Optional[Sequence[str]] = None) -> Iterator[tuple[str, str, int, bytes]]:
+    """(topic, type, receive time ns, CDR bytes) in log-time order, optionally only ``topics``."""
+    path = check_bag(path)
+    with _reader(path) as r:
+        conns = [c for c in r.connections if topics is None or c.topic in topics]
+        for con, t, raw in r.messages(connections=conns):
+            yield con.topic, con.msgtype, t, bytes(raw)
+
+
 def read_messages(path: str | Path, topics: Optional[Sequence[str]] = None) -> Iterator[tuple[str, int, Any]]:
     """(topic, receive time ns, deserialized message) in log-time order, optionally only ``topics``."""
-    with _reader(Path(path)) as r:
+    path = check_bag(path)
+    with _reader(path) as r:
         conns = [c for c in r.connections if topics is None or c.topic in topics]
         for con, t, raw in r.messages(connections=conns):
             yield con.topic, t, r.deserialize(raw, con.msgtype)
 
 
+def custom_data(path: str | Path) -> dict[str, str]:
+    """``metadata.yaml`` custom_data of a bag folder ({} for a bare file or none)."""
+    meta = Path(path) / METADATA
+    if not meta.exists():
+        return {}
+    info = (yaml.safe_load(meta.read_text()) or {}).get("rosbag2_bagfile_information", {})
+    return {str(k): str(v) for k, v in (info.get("custom_data") or {}).items()}
+
+
 @dataclasses.dataclass(frozen=True)
 class BagInfo:
     """Topics {name: (type, count)}, start/end receive time (ns), duration (s), planner switches
-    [(plan stamp ns, 'old->new')], and the backend sequence of the planner statuses."""
+    [(stamp ns, 'old->new')] (the ``switch`` events of ``planner/status``; without any, the changes of
+    backend between consecutive plans), the backend sequence of the plans, and custom_data."""
 
     path: str
     topics: dict[str, tuple[str, int]]
@@ -43,6 +70,7 @@ class BagInfo:
     end_ns: int
     switches: list[tuple[int, str]]
     backends: list[str]
+    custom: dict[str, str] = dataclasses.field(default_factory=dict)
 
     @property
     def duration_s(self) -> float:
@@ -62,43 +90,136 @@ class BagInfo:
             lines.append(f"  at stamp {stamp * 1e-9:.3f} s: {text}")
         if self.backends:
             lines.append("backends used: " + ", ".join(f"{b} ({self.backends.count(b)} plans)" for b in dict.fromkeys(self.backends)))
+        prov = self.custom.get("plannetx.backends")
+        if prov:
+            try:
+                for b, v in json.loads(prov).items():
+                    lines.append(f"  {b}: ocp {v.get('ocp_hash', '?')}"
+                                 + (f", checkpoint {v.get('checkpoint', '')} {v['checkpoint_hash']}" if v.get("checkpoint_hash") else ""))
+            except (ValueError, AttributeError):
+                lines.append(f"  provenance: {prov}")
         return "\n".join(lines)
 
 
 def bag_info(path: str | Path) -> BagInfo:
-    """Topics, types, counts, duration and the planner switches visible in ``planner/status``."""
-    path = Path(path)
-    if not path.exists():
-        raise ValueError(f"bag {path} does not exist")
+    """Topics, types, counts, duration, planner switches and provenance; ValueError (one line) for a
+    path that is not a readable bag."""
+    path = check_bag(path)
     with _reader(path) as r:
-        topics = {c.topic: (c.msgtype, 0) for c in r.connections}
-        counts = {c.topic: c.msgcount for c in r.connections}
+        topics: dict[str, tuple[str, int]] = {}
         for c in r.connections:
-            topics[c.topic] = (c.msgtype, topics[c.topic][1] + counts[c.topic])
+            typ, n = topics.get(c.topic, (c.msgtype, 0))
+            topics[c.topic] = (typ, n + c.msgcount)
         start, end = r.start_time, r.end_time
     switches, backends = _switches(path)
-    if not any(topics[t][1] for t in topics):
+    if not any(n for _, n in topics.values()):
         start = end = 0
-    return BagInfo(str(path), topics, int(start), int(end), switches, backends)
+    return BagInfo(str(path), topics, int(start), int(end), switches, backends, custom_data(path))
 
 
 def _switches(path: Path) -> tuple[list[tuple[int, str]], list[str]]:
     backends: list[str] = []
-    switches: list[tuple[int, str]] = []
+    events: list[tuple[int, str]] = []
+    derived: list[tuple[int, str]] = []
     prev = None
-    for _, _, msg in read_messages(path, [PLANNER_STATUS_TOPIC]):
+    for _, t, msg in read_messages(path, [PLANNER_STATUS_TOPIC]):
         try:
             values, stamp = ma.msg_to_status(msg)
         except ValueError:
+            continue
+        if values.get("event") == "switch":
+            events.append((stamp or t, values.get("last_switch", "?")))
             continue
         if values.get("event") != "plan":
             continue
         b = values.get("backend", "")
         backends.append(b)
         if prev is not None and b != prev:
-            switches.append((stamp, f"{prev}->{b}"))
+            derived.append((stamp, f"{prev}->{b}"))
         prev = b
-    return switches, backends
+    return (events or derived), backends
+
+
+# ---------------------------------------------------------------------------------------- runs
+@dataclasses.dataclass
+class BagRun:
+    """Everything a closed-loop (or replayed) run left in its bag, keyed by the ego-state stamp (ns).
+
+    ego {stamp: (4,) [s, v, a, j]}; lead {stamp: (N+1, 3) or None}; limit {stamp: SpeedLimit in force
+    when that ego state was recorded}; plans {stamp: (N+1, 4)}; controls {stamp: (N,)}; status
+    {stamp: planner status values of the plan}; events [(receive ns, values)] (switches, invalid
+    inputs); scenario: the last ``scenario/status`` values; custom: metadata custom_data.
+    """
+
+    path: str
+    ego: dict[int, np.ndarray]
+    lead: dict[int, Optional[np.ndarray]]
+    limit: dict[int, SpeedLimit]
+    plans: dict[int, np.ndarray]
+    controls: dict[int, np.ndarray]
+    status: dict[int, dict[str, str]]
+    events: list[tuple[int, dict[str, str]]]
+    scenario: dict[str, str]
+    custom: dict[str, str]
+
+    @property
+    def stamps(self) -> np.ndarray:
+        """(K+1,) ego stamps in order [ns]."""
+        return np.array(sorted(self.ego), dtype=np.int64)
+
+    @property
+    def name(self) -> str:
+        return Path(self.path).name
+
+    def backends(self) -> list[str]:
+        return [self.status[s].get("backend", "?") for s in sorted(self.status)]
+
+    def solve_times(self) -> np.ndarray:
+        return np.array([float(self.status[s].get("solve_time_s", "nan")) for s in sorted(self.status)])
+
+
+def load_run(path: str | Path) -> BagRun:
+    """Read a run's inputs, plans, controls and statuses back from its bag (ValueError if not a bag)."""
+    path = check_bag(path)
+    ego: dict[int, np.ndarray] = {}
+    lead: dict[int, Optional[np.ndarray]] = {}
+    limit_at: dict[int, SpeedLimit] = {}
+    plans: dict[int, np.ndarray] = {}
+    controls: dict[int, np.ndarray] = {}
+    status: dict[int, dict[str, str]] = {}
+    events: list[tuple[int, dict[str, str]]] = []
+    scen: dict[str, str] = {}
+    limit: Optional[SpeedLimit] = None
+    for topic, t, msg in read_messages(path):
+        try:
+            if topic == EGO_STATE_TOPIC:
+                x, stamp = ma.msg_to_state(msg)
+                ego[stamp] = x
+                if limit is not None:
+                    limit_at[stamp] = limit
+            elif topic == LEAD_PREDICTION_TOPIC:
+                pts = list(msg.points)
+                lead[ma.msg_stamp_ns(msg)] = (np.array([[p.positions[0], p.velocities[0], p.accelerations[0]]
+                                                        for p in pts]) if pts else None)
+            elif topic == SPEED_LIMIT_TOPIC:
+                limit = ma.msg_to_speed_limit(msg)
+            elif topic == PLAN_TOPIC:
+                X, stamp = ma.msg_to_plan_states(msg)
+                plans[stamp] = X
+            elif topic == CONTROLS_TOPIC:
+                U, stamp = ma.msg_to_controls(msg)
+                controls[stamp] = U
+            elif topic == PLANNER_STATUS_TOPIC:
+                values, stamp = ma.msg_to_status(msg)
+                if values.get("event") == "plan":
+                    status[stamp] = values
+                else:
+                    events.append((t, values))
+            elif topic == SCENARIO_STATUS_TOPIC:
+                scen, _ = ma.msg_to_status(msg, ma.PLAYER_STATUS_NAME)
+        except ValueError:
+            continue
+    return BagRun(str(path), ego, lead, limit_at, plans, controls, status, events, scen, custom_data(path))
 
 
 @dataclasses.dataclass
@@ -124,7 +245,7 @@ class RunSummary:
 
     def row(self) -> dict[str, Any]:
         """Flat table row."""
-        solve = {}
+        solve: dict[str, list[float]] = {}
         for backend, dt, _ in self.plans.values():
             solve.setdefault(backend, []).append(dt)
         gaps = self.gaps[np.isfinite(self.gaps)]
@@ -143,51 +264,27 @@ class RunSummary:
 
 def run_summary(path: str | Path) -> RunSummary:
     """Read a closed-loop run (player + planner topics) back from its bag."""
-    path = Path(path)
-    ego: dict[int, np.ndarray] = {}
-    lead: dict[int, Optional[np.ndarray]] = {}
-    plans: dict[int, tuple[str, float, bool]] = {}
-    limit = None
-    excess = 0.0
-    scen: dict[str, str] = {}
-    for topic, _, msg in read_messages(path):
-        try:
-            if topic == EGO_STATE_TOPIC:
-                x, stamp = ma.msg_to_state(msg)
-                ego[stamp] = x
-                if limit is not None:
-                    excess = max(excess, float(x[1] - limit.at(x[0])))
-            elif topic == LEAD_PREDICTION_TOPIC:
-                pts = list(msg.points)
-                lead[ma.msg_stamp_ns(msg)] = (np.array([[p.positions[0], p.velocities[0], p.accelerations[0]]
-                                                        for p in pts]) if pts else None)
-            elif topic == SPEED_LIMIT_TOPIC:
-                limit = ma.msg_to_speed_limit(msg)
-            elif topic == PLANNER_STATUS_TOPIC:
-                values, stamp = ma.msg_to_status(msg)
-                if values.get("event") == "plan":
-                    plans[stamp] = (values.get("backend", "?"), float(values.get("solve_time_s", "nan")),
-                                    values.get("success") == "true")
-            elif topic == SCENARIO_STATUS_TOPIC:
-                scen, _ = ma.msg_to_status(msg, ma.PLAYER_STATUS_NAME)
-        except ValueError:
-            continue
-    stamps = np.array(sorted(ego), dtype=np.int64)
-    X = np.array([ego[s] for s in stamps]).reshape(-1, 4)
-    gaps = np.array([(lead[s][0, 0] - ego[s][0]) if lead.get(s) is not None else math.inf for s in stamps])
-    switches, _ = _switches(path)
-    return RunSummary(str(path), scen.get("scenario", "?"), stamps, X, gaps, plans, switches,
+    run = load_run(path)
+    stamps = run.stamps
+    X = np.array([run.ego[s] for s in stamps]).reshape(-1, 4)
+    gaps = np.array([(run.lead[s][0, 0] - run.ego[s][0]) if run.lead.get(s) is not None else math.inf for s in stamps])
+    excess = max([float(run.ego[s][1] - run.limit[s].at(run.ego[s][0])) for s in stamps if s in run.limit] + [0.0])
+    plans = {s: (v.get("backend", "?"), float(v.get("solve_time_s", "nan")), v.get("success") == "true")
+             for s, v in run.status.items()}
+    switches, _ = _switches(Path(run.path))
+    scen = run.scenario
+    return RunSummary(run.path, scen.get("scenario", "?"), stamps, X, gaps, plans, switches,
                       scen.get("collision") == "true", int(scen.get("timeouts", "0")), scen.get("done") == "true",
-                      max(excess, 0.0))
+                      excess)
 
 
 def compare_runs(a: RunSummary, b: RunSummary) -> dict[str, float]:
-    """RMS differences of the driven s, v, a over the common stamps (the paper's closed-loop distances)."""
+    """RMS differences of the driven s, v, a over the common stamps (the paper's closed-loop distances,
+    ``core.evaluation.metrics.trajectory_distance``)."""
+    from plannetx_ros.core.evaluation.metrics import trajectory_distance
+
     common = np.intersect1d(a.stamps, b.stamps)
     if common.size == 0:
         raise ValueError("runs share no stamps")
-    ia = np.searchsorted(a.stamps, common)
-    ib = np.searchsorted(b.stamps, common)
-    d = a.ego[ia] - b.ego[ib]
-    return {"steps": int(common.size), **{f"rms_{n}": float(np.sqrt(np.mean(d[:, i] ** 2)))
-                                          for i, n in enumerate(("s", "v", "a"))}}
+    d = trajectory_distance(a.ego[np.searchsorted(a.stamps, common)], b.ego[np.searchsorted(b.stamps, common)])
+    return {"steps": int(common.size), "rms_s": d[0], "rms_v": d[1], "rms_a": d[2]}

@@ -509,21 +509,34 @@ def _custom_data_of(f: Path) -> dict[str, str]:
 
 
 # ---------------------------------------------------------------------------------------- outputs
-def prepare_output(path: Path, overwrite: bool, what: str = "output") -> None:
-    """Refuse an existing ``path`` unless ``overwrite`` and it is a bag or folder this package wrote
-    (marker file), which is then removed. Never touches anything else."""
+BAG_ENTRIES = (METADATA, METADATA + ".tmp", "*.mcap", "*.mcap.damaged*", METADATA + ".orig*")
+
+
+def prepare_output(path: Path, overwrite: bool, what: str = "output", owned: Sequence[str] = BAG_ENTRIES) -> None:
+    """Make room for an output at ``path``: nothing to do if it does not exist; otherwise refused
+    (ValueError) unless ``overwrite`` and the folder carries this package's marker, in which case only
+    the entries matching ``owned`` (glob patterns, what the command writes) and the marker are
+    removed; anything else in the folder is left alone (and the folder with it)."""
     if not path.exists() and not path.is_symlink():
         return
     if not overwrite:
-        raise ValueError(f"{what} {path} already exists; choose a new name (or --overwrite if this package wrote it)")
-    if path.is_dir() and not path.is_symlink() and (path / MARKER).exists():
-        shutil.rmtree(path)
-        return
-    raise ValueError(f"{what} {path} exists and was not written by plannetx_ros (no {MARKER}); refusing to replace it")
+        raise ValueError(f"{what} {path} already exists; choose a new name (or --overwrite if plannetx_ros wrote it)")
+    if not (path.is_dir() and not path.is_symlink() and (path / MARKER).exists()):
+        raise ValueError(f"{what} {path} exists and was not written by plannetx_ros (no {MARKER} in it); "
+                         "refusing to replace it")
+    for pattern in owned:
+        for entry in path.glob(pattern):
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry)
+            else:
+                entry.unlink()
+    (path / MARKER).unlink()
+    if not any(path.iterdir()):
+        path.rmdir()
 
 
 def mark_output(path: Path, what: str) -> None:
-    """Create folder ``path`` (must not exist) with the marker that lets ``--overwrite`` replace it later."""
-    path.mkdir(parents=True)
+    """Create folder ``path`` (or use the one :func:`prepare_output` left) with the marker that lets
+    ``--overwrite`` replace its content later."""
+    path.mkdir(parents=True, exist_ok=True)
     (path / MARKER).write_text(f"written by plannetx_ros ({what})\n")
-
