@@ -146,7 +146,8 @@ class BagRun:
     """Everything a closed-loop (or replayed) run left in its bag, keyed by the ego-state stamp (ns).
 
     ego {stamp: (4,) [s, v, a, j]}; lead {stamp: (N+1, 3) or None}; limit {stamp: SpeedLimit in force
-    when that ego state was recorded}; plans {stamp: (N+1, 4)}; controls {stamp: (N,)}; status
+    for that ego state (the k-th speed limit for the k-th ego state when their counts match, as the
+    scenario player publishes them, else the latest one logged before it)}; plans {stamp: (N+1, 4)}; controls {stamp: (N,)}; status
     {stamp: planner status values of the plan}; events [(receive ns, values)] (switches, invalid
     inputs); scenario: the last ``scenario/status`` values; custom: metadata custom_data.
     """
@@ -190,11 +191,14 @@ def load_run(path: str | Path) -> BagRun:
     events: list[tuple[int, dict[str, str]]] = []
     scen: dict[str, str] = {}
     limit: Optional[SpeedLimit] = None
+    ego_order: list[int] = []
+    limits: list[SpeedLimit] = []
     for topic, t, msg in read_messages(path):
         try:
             if topic == EGO_STATE_TOPIC:
                 x, stamp = ma.msg_to_state(msg)
                 ego[stamp] = x
+                ego_order.append(stamp)
                 if limit is not None:
                     limit_at[stamp] = limit
             elif topic == LEAD_PREDICTION_TOPIC:
@@ -203,6 +207,7 @@ def load_run(path: str | Path) -> BagRun:
                                                         for p in pts]) if pts else None)
             elif topic == SPEED_LIMIT_TOPIC:
                 limit = ma.msg_to_speed_limit(msg)
+                limits.append(limit)
             elif topic == PLAN_TOPIC:
                 X, stamp = ma.msg_to_plan_states(msg)
                 plans[stamp] = X
@@ -219,6 +224,8 @@ def load_run(path: str | Path) -> BagRun:
                 scen, _ = ma.msg_to_status(msg, ma.PLAYER_STATUS_NAME)
         except ValueError:
             continue
+    if len(limits) == len(ego_order):  # published in pairs (the scenario player): pair by order
+        limit_at = dict(zip(ego_order, limits))
     return BagRun(str(path), ego, lead, limit_at, plans, controls, status, events, scen, custom_data(path))
 
 
