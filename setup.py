@@ -28,6 +28,7 @@ setup(
             "scenario_player = plannetx_ros.nodes.scenario_player:main",
             "planner = plannetx_ros.nodes.planner:main",
             "mcap_logger = plannetx_ros.nodes.mcap_logger:main",
+            "bag_player = plannetx_ros.nodes.bag_player:main",
         ],
     },
 )
