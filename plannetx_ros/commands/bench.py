@@ -1,4 +1,9 @@
-"""`plannetx-ros bench mpc`: MPC planning time with the paper's method.
+"""`plannetx-ros bench mpc|planners|ros|logger|scan|branching`: the timing benchmarks (paper method).
+
+``bench planners`` is :mod:`.bench_planners`, ``bench ros`` and ``bench logger`` are :mod:`.bench_ros`;
+``bench mpc``, ``scan`` and ``branching`` live here.
+
+``bench mpc``: MPC planning time with the paper's method.
 
 Instances from the paper's training distribution (``core.sampling``), crash-unavoidable ones
 dropped; each instance solved ``--repeats`` times, the minimum kept; then the median and the 95 %
@@ -9,12 +14,14 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import json
 import platform
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
+
+from ._jsonio import dumps
 
 
 def register(p: argparse.ArgumentParser) -> None:
@@ -30,7 +37,8 @@ def register(p: argparse.ArgumentParser) -> None:
     m.add_argument("--config", default=None, help="OcpConfig YAML (default: built-in defaults = params/ocp.yaml)")
     m.add_argument("--overspeed", action="store_true",
                    help="draw the initial speed up to v_max regardless of the current limit (harder instances)")
-    m.add_argument("--json", default=None, help="also write the results to this JSON file")
+    m.add_argument("--json", default=None, help="also write the results to this new JSON file (default: none)")
+    m.add_argument("--overwrite", action="store_true", help="replace an existing --json file")
     m.set_defaults(func=run_mpc)
     sc = sub.add_parser("scan", help="robustness scan: plan statuses over many random instances (crashes included)")
     sc.add_argument("--instances", type=int, default=1500, help="instances per sampler (default 1500)")
@@ -41,7 +49,13 @@ def register(p: argparse.ArgumentParser) -> None:
     br.add_argument("--instances", type=int, default=200, help="random crash-free instances (default 200)")
     br.add_argument("--seeds", type=int, default=4, help="closed-loop scenario seeds per limit kind (default 4)")
     br.set_defaults(func=run_branching)
-    sub.add_parser("planners", help="learned planners vs MPC: the same as `plannetx-ros bench-planners`")
+    from . import bench_planners, bench_ros
+
+    bench_planners.register(sub.add_parser("planners", help="planning and policy time of every planner, learned "
+                                                            "and MPC (the paper's timing table)"))
+    bench_ros.register_latency(sub.add_parser("ros", help="scenario/ego_state -> planner/plan latency across "
+                                                          "processes, per backend"))
+    bench_ros.register_logger(sub.add_parser("logger", help="mcap_logger loss and throughput"))
 
 
 def _quantiles(x: np.ndarray) -> dict:
@@ -56,6 +70,8 @@ def run_mpc(args: argparse.Namespace) -> int:
 
     if args.instances < 1 or args.repeats < 1:
         raise ValueError("--instances and --repeats must be >= 1")
+    if args.json and Path(args.json).exists() and not args.overwrite:
+        raise ValueError(f"--json: {args.json} already exists (pass --overwrite to replace it)")
     cfg = OcpConfig.from_yaml(args.config) if args.config else OcpConfig()
     kwargs = {"mode": args.mode, "bnb": args.bnb} if args.planner.startswith("mpc") else {}
     planner = make_planner(args.planner, cfg, **kwargs)
@@ -132,7 +148,7 @@ def run_mpc(args: argparse.Namespace) -> int:
     print(f"failures (fallback plans): cold {fl['cold']}, warm {fl['warm']}")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump({"summary": result, "instances": rows}, fh, indent=2)
+            fh.write(dumps({"summary": result, "instances": rows}, indent=2))
     return 0
 
 

@@ -1,4 +1,4 @@
-"""`plannetx-ros bench-planners` (also `bench planners`): planning and policy time, the paper's method.
+"""`plannetx-ros bench planners` (old spelling `bench-planners`): planning and policy time, the paper's method.
 
 For each of ``--instances`` random inputs (the training distribution, fixed seed) the planner is
 timed ``--reps`` times and the minimum kept (removes additive CPU noise); the table reports the
@@ -10,18 +10,21 @@ whole solve, so its policy time is its planning time). All planners are measured
 from __future__ import annotations
 
 import argparse
-import json
 import time
+from pathlib import Path
+
+from ._jsonio import dumps
 
 
 def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--planners", default="mpc,bc,plannetx,plannetx_enc,plannetx_lu",
-                   help="comma-separated planners (missing checkpoints are skipped)")
-    p.add_argument("--instances", type=int, default=1000, help="random inputs (paper: 1000)")
-    p.add_argument("--reps", type=int, default=20, help="repetitions per input, minimum kept (paper: 20)")
-    p.add_argument("--seed", type=int, default=7, help="seed of the random inputs")
+                   help="comma-separated planners; missing checkpoints are skipped (default %(default)s)")
+    p.add_argument("--instances", type=int, default=1000, help="random inputs (default and paper: %(default)s)")
+    p.add_argument("--reps", type=int, default=20, help="repetitions per input, minimum kept (default and paper: %(default)s)")
+    p.add_argument("--seed", type=int, default=7, help="seed of the random inputs (default %(default)s)")
     p.add_argument("--ablation", action="store_true", help="also time PlanNetX inference variants")
-    p.add_argument("--json", default=None, help="write the results to this JSON file")
+    p.add_argument("--json", default=None, help="also write the results to this new JSON file (default: none)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --json file")
     p.set_defaults(func=run)
 
 
@@ -50,6 +53,8 @@ def run(args: argparse.Namespace) -> int:
     from ..core.planners import make_planner
     from ..core.sampling import sample_problem
 
+    if args.json and Path(args.json).exists() and not args.overwrite:
+        raise ValueError(f"--json: {args.json} already exists (pass --overwrite to replace it)")
     try:
         import torch
 
@@ -91,9 +96,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"{name:14s} {r['planning']['p95_ms']:13.3f} {r['policy']['p95_ms']:11.4f} | {fmt(pp[0])} / {fmt(pp[1])}")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump({"instances": args.instances, "reps": args.reps, "seed": args.seed, "results": results,
-                       "machine_speed": speed}, fh,
-                      indent=1)
+            fh.write(dumps({"instances": args.instances, "reps": args.reps, "seed": args.seed, "results": results,
+                            "machine_speed": speed}, indent=1))
     return 0
 
 

@@ -1,4 +1,4 @@
-"""`plannetx-ros bench-ros latency|logger`: ROS figures for BENCHMARKS.md.
+"""`plannetx-ros bench ros` and `bench logger` (old spelling `bench-ros latency|logger`): ROS figures for BENCHMARKS.md.
 
 latency: a planner process (console script, own domain); this process publishes lead prediction,
 speed limit and ego state at ``--rate`` Hz (inputs sampled from the paper's distribution, seeded) and
@@ -14,7 +14,6 @@ with what was sent (loss) and the sustained rate (throughput).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import signal
 import subprocess
@@ -24,6 +23,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ._jsonio import dumps
 
 
 def _q(a: list[float], q: float) -> float:
@@ -228,30 +229,50 @@ def logger(args: argparse.Namespace) -> dict[str, Any]:
     return res
 
 
-def register(p: argparse.ArgumentParser) -> None:
-    sub = p.add_subparsers(dest="which", required=True)
-    a = sub.add_parser("latency", help="ego_state -> plan latency across processes, per backend")
-    a.add_argument("--planners", default="", help="comma-separated (default: mpc, brake, mpc_casadi, plannetx if registered)")
-    a.add_argument("--rate", type=float, default=50.0)
-    a.add_argument("--count", type=int, default=500, help="measured messages per backend")
-    a.add_argument("--warmup", type=int, default=20)
-    a.add_argument("--seed", type=int, default=0)
+def _common(x: argparse.ArgumentParser) -> None:
+    x.add_argument("--domain-id", type=int, default=int(os.environ.get("PLANNETX_BENCH_DOMAIN", "58")),
+                   help="ROS domain of the benchmark's nodes (default %(default)s, $PLANNETX_BENCH_DOMAIN)")
+    x.add_argument("--json", default="", help="also write the results to this new JSON file (default: none)")
+    x.add_argument("--overwrite", action="store_true", help="replace an existing --json file")
+    x.add_argument("--log-dir", default="", help="folder for the node processes' logs (default: none)")
+
+
+def register_latency(a: argparse.ArgumentParser) -> None:
+    """Options of ``bench ros`` (``ego_state`` -> ``plan`` latency across processes)."""
+    a.add_argument("--planners", default="", help="comma-separated backends (default: mpc, brake, mpc_casadi, "
+                   "plannetx where registered)")
+    a.add_argument("--rate", type=float, default=50.0, help="ego states per second (default %(default)s)")
+    a.add_argument("--count", type=int, default=500, help="measured messages per backend (default %(default)s)")
+    a.add_argument("--warmup", type=int, default=20, help="unmeasured messages first (default %(default)s)")
+    a.add_argument("--seed", type=int, default=0, help="seed of the sampled inputs (default %(default)s)")
     a.add_argument("--floor", action="store_true",
                    help="first measure a bare rclpy relay (no planning, no parameter services) the same way: "
                         "the floor that rclpy, Fast DDS and this machine put under every backend")
-    b = sub.add_parser("logger", help="logger loss and throughput")
-    b.add_argument("--rate", type=float, default=1000.0, help="messages/s in total across 4 topics")
-    b.add_argument("--duration", type=float, default=60.0)
-    b.add_argument("--bag", default="")
-    for x in (a, b):
-        x.add_argument("--domain-id", type=int, default=int(os.environ.get("PLANNETX_BENCH_DOMAIN", "58")))
-        x.add_argument("--json", default="", help="write the results to this file")
-        x.add_argument("--log-dir", default="")
+    _common(a)
+    a.set_defaults(func=run, which="latency")
+
+
+def register_logger(b: argparse.ArgumentParser) -> None:
+    """Options of ``bench logger`` (the mcap_logger's loss and throughput)."""
+    b.add_argument("--rate", type=float, default=1000.0, help="messages/s in total across 4 topics (default %(default)s)")
+    b.add_argument("--duration", type=float, default=60.0, help="seconds of publishing (default %(default)s)")
+    b.add_argument("--bag", default="", help="bag folder to write (default: a new temporary folder)")
+    _common(b)
+    b.set_defaults(func=run, which="logger")
+
+
+def register(p: argparse.ArgumentParser) -> None:
+    """``bench-ros latency|logger``: the old spelling of ``bench ros`` and ``bench logger``."""
+    sub = p.add_subparsers(dest="which", required=True)
+    register_latency(sub.add_parser("latency", help="ego_state -> plan latency across processes, per backend"))
+    register_logger(sub.add_parser("logger", help="logger loss and throughput"))
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.json and Path(args.json).exists() and not args.overwrite:
+        raise ValueError(f"--json: {args.json} already exists (pass --overwrite to replace it)")
     res = latency(args) if args.which == "latency" else logger(args)
     if args.json:
-        Path(args.json).write_text(json.dumps(res, indent=2))
+        Path(args.json).write_text(dumps(res, indent=2))
     return 0

@@ -34,7 +34,8 @@ def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenarios", default=DEFAULT_SCENARIOS, help="comma-separated <kind>_<seed> names")
     p.add_argument("--swap-to", default="auto", help="comma-separated swap targets (auto: brake, plus plannetx if it loads)")
     p.add_argument("--step-period", type=float, default=0.03, help="lockstep pacing, wall s per step (so the swap lands mid-run)")
-    p.add_argument("--domain-id", type=int, default=int(os.environ.get("PLANNETX_DEMO_DOMAIN", "57")))
+    p.add_argument("--domain-id", type=int, default=int(os.environ.get("PLANNETX_DEMO_DOMAIN", "57")),
+                   help="ROS domain of the demo's nodes ($PLANNETX_DEMO_DOMAIN or 57)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the output folder if an earlier demo-nodes run wrote it (anything else is refused)")
     p.set_defaults(func=run)

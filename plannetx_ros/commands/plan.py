@@ -2,8 +2,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
+
+from ._jsonio import dumps
 
 
 def register(p: argparse.ArgumentParser) -> None:
@@ -15,7 +16,7 @@ def register(p: argparse.ArgumentParser) -> None:
                    help="speed limit v_max_1 until s_change, then v_max_2 (default: v_max, no change)")
     p.add_argument("--planner", default="mpc", help="backend (default mpc)")
     p.add_argument("--config", default=None, help="OcpConfig YAML (default params/ocp.yaml values)")
-    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument("--json", action="store_true", help="print strict JSON instead of a table (non-finite values as null)")
     p.set_defaults(func=run)
 
 
@@ -34,8 +35,9 @@ def run(args: argparse.Namespace) -> int:
     plan = make_planner(args.planner, cfg).plan(problem)
     st = plan.status
     if args.json:
-        print(json.dumps({"states": plan.states.tolist(), "controls": plan.controls.tolist(),
-                          "status": {k: getattr(st, k) for k in st.__dataclass_fields__}}))
+        # non-finite status values (e.g. a learned planner's objective) are written as null
+        print(dumps({"states": plan.states, "controls": plan.controls,
+                     "status": {k: getattr(st, k) for k in st.__dataclass_fields__}}))
         return 0
     print(f"{'k':>3} {'t s':>5} {'s m':>8} {'v m/s':>7} {'a':>7} {'j':>7} {'u':>8}")
     for k, x in enumerate(plan.states):

@@ -46,9 +46,11 @@ def set_planner(name: str, domain_id: int, node: str = PLANNER_NODE_FQN, timeout
 
 def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("name", help="backend name (see `plannetx-ros planners`)")
-    p.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    p.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")),
+                   help="ROS domain of the planner node ($ROS_DOMAIN_ID or 0)")
     p.add_argument("--node", default=PLANNER_NODE_FQN, help="the planner node's full name (default %(default)s)")
-    p.add_argument("--timeout", type=float, default=10.0)
+    p.add_argument("--timeout", type=float, default=10.0,
+                   help="seconds to wait for the node and for a backend being built (default %(default)s)")
     p.set_defaults(func=run)
 
 

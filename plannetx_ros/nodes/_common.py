@@ -4,13 +4,12 @@ The topic contract (namespace, names, types, QoS) lives in :mod:`msg_adapters.to
 """
 from __future__ import annotations
 
-import os
-
 import dataclasses
 from typing import Any, Callable, Optional, Sequence
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
@@ -39,9 +38,35 @@ def declare_ocp(node: Node) -> OcpConfig:
     return OcpConfig(**values)
 
 
-def run_main(make_node: Callable[..., Node], args: Optional[Sequence[str]] = None, threads: int = 1,
+EXECUTORS = ("single", "multi")
+
+# What a node's construction raises for an invalid configuration: our ValueError, rclpy's parameter
+# type/range errors (``-p name:=value`` of the wrong type or outside the descriptor's range) and
+# invalid node or topic names.
+CONFIG_ERRORS: tuple[type[BaseException], ...] = (ValueError, ParameterException, NameValidationException)
+
+
+def declare_executor(node: Node) -> tuple[str, int]:
+    """Declare the read-only ``executor`` (single | multi) and ``executor_threads`` parameters (unless
+    the node declared them) and return their values, validated."""
+    if not node.has_parameter("executor"):
+        node.declare_parameter("executor", "single", descriptor(
+            "the executor that spins the node; single answers sooner on a loaded machine, multi runs the "
+            "parameter services beside a long plan", read_only=True, constraints=f"one of: {', '.join(EXECUTORS)}"))
+    if not node.has_parameter("executor_threads"):
+        node.declare_parameter("executor_threads", 2, descriptor("threads of the multi executor", read_only=True,
+                                                                 int_range=(2, 64)))
+    kind = str(node.get_parameter("executor").value)
+    if kind not in EXECUTORS:
+        raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}, got {kind!r}")
+    return kind, int(node.get_parameter("executor_threads").value)
+
+
+def run_main(make_node: Callable[..., Node], args: Optional[Sequence[str]] = None,
              until: Optional[Callable[[Node], bool]] = None) -> int:
-    """The Jazzy main(): init, build the node, spin (optionally until ``until(node)``), clean shutdown."""
+    """The Jazzy main(): init, build the node, spin it with the executor its ``executor`` parameter names
+    (optionally until ``until(node)``), clean shutdown. An invalid configuration (see ``CONFIG_ERRORS``)
+    is logged as one line and exits with 2."""
     from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 
     rclpy.init(args=args)
@@ -49,14 +74,9 @@ def run_main(make_node: Callable[..., Node], args: Optional[Sequence[str]] = Non
     rc = 0
     try:
         node = make_node()
-        kind = os.environ.get("PLANNETX_EXECUTOR", "multi" if threads > 1 else "single")
-        # (rclpy.experimental's EventsExecutor was tried: it does not answer parameter services in Jazzy)
-        if kind == "single":
-            executor = SingleThreadedExecutor()
-        elif kind == "multi":
-            executor = MultiThreadedExecutor(num_threads=max(threads, 2))
-        else:
-            raise ValueError(f"PLANNETX_EXECUTOR must be one of single, multi, got {kind!r}")
+        kind, threads = declare_executor(node)
+        # (rclpy.experimental's EventsExecutor does not answer parameter services in Jazzy)
+        executor = SingleThreadedExecutor() if kind == "single" else MultiThreadedExecutor(num_threads=threads)
         executor.add_node(node)
         if until is None:
             executor.spin()
@@ -65,7 +85,7 @@ def run_main(make_node: Callable[..., Node], args: Optional[Sequence[str]] = Non
                 executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as exc:  # invalid configuration: say why and exit non-zero
+    except CONFIG_ERRORS as exc:  # invalid configuration: say why in one line and exit non-zero
         rclpy.logging.get_logger(getattr(make_node, "__name__", "node")).fatal(f"invalid configuration: {exc}")
         rc = 2
     finally:

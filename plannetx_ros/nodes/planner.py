@@ -19,7 +19,6 @@ rclpy's deserialization and ``msg_to_lead``); any message it declines takes the 
 from __future__ import annotations
 
 import math
-import os
 import time
 from typing import Any, Optional
 
@@ -277,7 +276,7 @@ def main(args: Optional[list[str]] = None) -> int:
     """Console script ``planner`` (``ros2 run plannetx_ros planner``)."""
     # Single-threaded by default: measured ~1 ms less latency and no multi-second tail compared with
     # rclpy's MultiThreadedExecutor; switches never build inside a callback (see _validate).
-    return run_main(PlannerNode, args, threads=int(os.environ.get("PLANNETX_PLANNER_THREADS", "1")))
+    return run_main(PlannerNode, args)
 
 
 if __name__ == "__main__":

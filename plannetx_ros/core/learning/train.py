@@ -224,8 +224,13 @@ def _tensors(data: ds.ExpertData) -> tuple[torch.Tensor, ...]:
 def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
           train_data: Optional[ds.ExpertData] = None, val_data: Optional[ds.ExpertData] = None,
           test_data: Optional[ds.ExpertData] = None,
-          on_epoch: Optional[Callable[[dict], None]] = None) -> dict[str, Any]:
+          on_epoch: Optional[Callable[[dict], None]] = None,
+          on_batch: Optional[Callable[[int, int, int], None]] = None) -> dict[str, Any]:
     """Train (or resume) the run in ``tcfg.out``; returns the final summary (best metrics, paths).
+
+    ``on_epoch(record)`` runs after each epoch with its metrics record; ``on_batch(epoch, done, n)``
+    after each optimiser step (epoch 1-based, ``done`` of the epoch's ``n`` instances), e.g. for a
+    progress bar.
 
     Data come from the config's folders unless given. The OcpConfig defaults to the training
     data's; data of another OcpConfig than ``cfg`` are refused (ValueError).
@@ -240,7 +245,7 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
     if test_data is None and tcfg.test_data:
         test_data = ds.load(tcfg.test_data, cfg)
     if cfg is None:
-        manifest = Path(tcfg.train_data) / "manifest.json"
+        manifest = Path(tcfg.train_data.split(",")[0]) / "manifest.json"
         if manifest.exists():
             with open(manifest, encoding="utf-8") as fh:
                 cfg = OcpConfig.from_dict(json.load(fh)["ocp_config"])
@@ -344,6 +349,8 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
                         pe.lerp_(pm, 1.0 - tcfg.ema)
             tot += float(loss.detach()) * len(idx)
             cnt += len(idx)
+            if on_batch is not None:
+                on_batch(epoch + 1, cnt, n)
         sched.step()
         model.eval()
         evald = model if ema_model is None else ema_model
@@ -374,8 +381,10 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
                     "best_epoch": best_epoch, "train_config": dataclasses.asdict(tcfg),
                     "ocp_config_hash": cfg.config_hash()}, tmp)
         tmp.replace(last)
-        log.info("epoch %d/%d train %.4g val %.4g traj_mse %.4g policy_mse %.4g%s (%.0f s)", epoch + 1, tcfg.epochs,
-                 rec["train_loss"], val_loss, vm["traj_mse"], vm["policy_mse"], " *" if improved else "", wall)
+        # with an on_epoch callback the caller reports the epoch (a command prints its line once)
+        (log.debug if on_epoch is not None else log.info)(
+            "epoch %d/%d train %.4g val %.4g traj_mse %.4g policy_mse %.4g%s (%.0f s)", epoch + 1, tcfg.epochs,
+            rec["train_loss"], val_loss, vm["traj_mse"], vm["policy_mse"], " *" if improved else "", wall)
         if on_epoch is not None:
             on_epoch(rec)
         if tcfg.time_budget_s and wall >= tcfg.time_budget_s:

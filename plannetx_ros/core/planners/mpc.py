@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import heapq
+import inspect
 import logging
 import math
 import time
@@ -528,8 +529,17 @@ def _status_text(r: ConvexResult) -> str:
     return STATUS_TEXT.get(r.status, str(r.status))
 
 
+def _check_options(backend: str, kwargs: dict) -> None:
+    """ValueError naming the valid options if ``kwargs`` holds a name MpcPlanner does not take."""
+    allowed = [p for p in inspect.signature(MpcPlanner.__init__).parameters if p not in ("self", "cfg")]
+    bad = sorted(set(kwargs) - set(allowed))
+    if bad:
+        raise ValueError(f"{backend} planner: unknown option(s) {bad}; valid options: {sorted(allowed)}")
+
+
 def make_mpc(cfg: OcpConfig, **kwargs) -> MpcPlanner:
     """Factory registered as ``mpc``."""
+    _check_options("mpc", kwargs)
     return MpcPlanner(cfg, **kwargs)
 
 
@@ -540,4 +550,5 @@ def make_mpc_casadi(cfg: OcpConfig, **kwargs) -> MpcPlanner:
     # the safety distance is violated by metres.
     kwargs.setdefault("exact_penalty", 1e6)
     kwargs.setdefault("name", "mpc_casadi")
+    _check_options("mpc_casadi", kwargs)
     return MpcPlanner(cfg, **kwargs)
