@@ -249,6 +249,53 @@ def test_2020a_file_with_speed_limit_signs(tmp_path, scenarios):
     assert capped.speed_limit.as_tuple() == (18.0, 18.0, math.inf)
 
 
+@pytest.mark.filterwarnings("ignore:.*has no lanelet type:UserWarning")
+def test_empty_road_and_a_parked_vehicle(tmp_path):
+    """2020a files written from US-101-4 with its recorded vehicles removed: without traffic the
+    duration is the planning problem's latest goal time (time steps 90..100); a parked vehicle (a
+    static obstacle) 30 m ahead in the ego lane is a lead standing still, and the MPC stops behind it."""
+    from commonroad.common.writer.file_writer_interface import OverwriteExistingFile
+    from commonroad.common.writer.file_writer_xml import XMLFileWriter
+    from commonroad.geometry.obstacle_shapes.rect_obstacle_shape import RectObstacleShape
+    from commonroad.scenario.obstacle import ObstacleType, StaticObstacle
+    from commonroad.scenario.state import InitialState
+    import shapely
+
+    from plannetx_ros.core.planners import make_planner
+    from plannetx_ros.core.sim import run_closed_loop
+
+    cr, problems = _read_cr(DATA / "USA_US101-4_1_T-1.xml")
+    for obstacle in list(cr.dynamic_obstacles):
+        cr.remove_obstacle(obstacle)
+    ego = next(iter(problems.planning_problem_dict.values())).initial_state
+    empty = tmp_path / "empty_road.xml"
+    XMLFileWriter(cr, problems, author="test", affiliation="test", source="test").write_to_file(
+        str(empty), OverwriteExistingFile.ALWAYS)
+    [sc] = load_commonroad(empty)
+    assert sc.cars == () and sc.duration_s == pytest.approx(100 * DT_FILE)
+    assert sc.ego_x0[1] == pytest.approx(ego.velocity)
+
+    line = shapely.LineString(cr.lanelet_network.find_lanelet_by_id(2).center_vertices)  # the ego's lanelet
+    d = line.project(shapely.Point(*ego.position)) + 30.0
+    p, q = (np.array(line.interpolate(x).coords[0]) for x in (d, d + 1.0))
+    heading = float(np.arctan2(q[1] - p[1], q[0] - p[0]))
+    cr.add_objects(StaticObstacle(cr.generate_object_id(), ObstacleType.PARKED_VEHICLE,
+                                  RectObstacleShape(width=1.8, length=4.0),
+                                  InitialState(position=p, orientation=heading, time_step=0)))
+    parked = tmp_path / "parked.xml"
+    XMLFileWriter(cr, problems, author="test", affiliation="test", source="test").write_to_file(
+        str(parked), OverwriteExistingFile.ALWAYS)
+    [sc] = load_commonroad(parked)
+    [car] = sc.cars
+    assert car.name.startswith("parked_vehicle_") and car.length == pytest.approx(4.0)
+    assert car.s0 == pytest.approx(30.0 - 2.0 - sc.ego_length / 2, abs=0.05)
+    assert car.track.t[0] == 0.0 and car.track.t[-1] == pytest.approx(sc.duration_s)
+    assert np.all(car.track.v == 0) and np.all(car.track.s == car.s0) and np.all(car.track.in_ego_lane)
+    res = run_closed_loop(sc, make_planner("mpc"))
+    assert not res.collided and set(res.lead_names) == {car.name}
+    assert res.ego[-1, 1] < 0.1 and np.nanmin(res.gaps) >= OcpConfig().d_min - 0.1
+
+
 @pytest.mark.parametrize("make, needle", [
     (lambda d: d / "missing.xml", "does not exist"),
     (lambda d: d, r"no \*\.xml files"),

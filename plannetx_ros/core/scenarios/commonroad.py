@@ -17,10 +17,12 @@ name), with ``commonroad-io`` and turns each into one scenario:
 - **Road frame.** ``s`` is the arc length along the reference path, shifted so that the ego's front
   bumper is at ``s = 0`` at t = 0. The ego's ``s`` is its front bumper (centre projected onto the
   path + half its length), a traffic car's ``s`` its rear bumper (centre projected - half its
-  shape's length).
+  shape's length; for a shape whose origin is not its centre, ``origin_x_shift``, the shape's own
+  extent ahead of and behind the recorded position).
 - **Traffic.** Every dynamic obstacle of a road-vehicle type (``VEHICLE_TYPES``: cars, trucks,
   buses, motorcycles, bicycles, taxis, priority vehicles, unknown; not pedestrians, trains or static
-  map objects) becomes a **non-reactive** recorded car (:class:`~.scenario.RecordedTrack`), sampled
+  map objects), and every static obstacle of such a type or a parked vehicle (standing still for the
+  whole scenario), becomes a **non-reactive** recorded car (:class:`~.scenario.RecordedTrack`), sampled
   at the file's time step (independent of the OCP's ``t_d``): per recorded step its ``s``, its speed
   along the path ``v cos(heading - path heading)`` (>= 0), its recorded acceleration (finite
   differences of that speed when the file has none) and whether it is in the ego lane (its centre
@@ -41,7 +43,8 @@ name), with ``commonroad-io`` and turns each into one scenario:
   ``min(cfg.v_max, HIGHWAY_SPEED_LIMIT)``. Every limit is capped at ``cfg.v_max``. The description
   says where the limit came from.
 - ``Scenario.name`` is the file name's stem (the benchmark id), ``kind = "commonroad"``, ``seed = 0``,
-  ``source`` the file path, ``duration_s`` the recorded span (the last recorded time step x dt).
+  ``source`` the file path, ``duration_s`` the recorded span (the last recorded time step x dt; in
+  a file without dynamic obstacles, the latest goal time of its planning problems).
 """
 from __future__ import annotations
 
@@ -73,6 +76,9 @@ EXTENSION_M = 2000.0
 VEHICLE_TYPES = frozenset({"CAR", "TRUCK", "BUS", "MOTORCYCLE", "BICYCLE", "TAXI", "PRIORITY_VEHICLE",
                            "UNKNOWN"})
 """commonroad-io ``ObstacleType`` names imported as traffic cars (the road users that can be a lead)."""
+
+STATIC_VEHICLE_TYPES = VEHICLE_TYPES | {"PARKED_VEHICLE"}
+"""Types of static obstacles imported as cars standing still (a parked car in the ego lane is a lead)."""
 
 _EXTENSION_HEADING = math.pi / 4.0  # on the straight extensions, cars heading across the path are not in lane
 _START_SEARCH_M = 5.0  # an ego centre outside every lanelet snaps to a centre line within this distance [m]
@@ -113,20 +119,22 @@ def _xml_files(path: PathLike) -> list[Path]:
 
 
 # ------------------------------------------------------------------------------------------ geometry
-def _shape_length(shape: Any) -> float:
-    """Extent [m] of a commonroad-io shape along its own heading (its local x axis)."""
-    name = type(shape).__name__
-    if hasattr(shape, "length") and name.startswith("Rect"):
-        return float(shape.length)
-    if hasattr(shape, "radius"):
-        return 2.0 * float(shape.radius)
-    if hasattr(shape, "shapes"):  # ShapeGroup
-        return max((_shape_length(s) for s in shape.shapes), default=DEFAULT_EGO_LENGTH)
-    vertices = getattr(shape, "vertices", None)
-    if vertices is not None and len(vertices):
-        v = np.asarray(vertices, dtype=np.float64)
-        return float(np.ptp(v[:, 0]))
-    raise ValueError(f"unsupported CommonRoad shape {name}")
+def _shape_extent(shape: Any) -> tuple[float, float]:
+    """(rear, front) [m] of a commonroad-io obstacle shape along its heading, relative to the state's
+    position (the reference point: the centre, unless a rectangle or truck sets ``origin_x_shift``)."""
+    radius = getattr(shape, "radius", None)
+    if radius is not None:
+        return -float(radius), float(radius)
+    from commonroad.scenario.state import CustomState
+
+    try:
+        occupancy = shape.compute_occupancy_for_state(CustomState(position=np.zeros(2), orientation=0.0, time_step=0))
+        x_min, _, x_max, _ = occupancy.shapely_object.bounds
+    except Exception as exc:  # an unknown shape class: say which
+        raise ValueError(f"unsupported CommonRoad obstacle shape {type(shape).__name__}: {exc}") from None
+    if not (math.isfinite(x_min) and math.isfinite(x_max) and x_max > x_min):
+        raise ValueError(f"CommonRoad obstacle shape {type(shape).__name__} has no length")
+    return float(x_min), float(x_max)
 
 
 def _polyline_headings(xy: np.ndarray) -> np.ndarray:
@@ -306,9 +314,10 @@ class _Recording:
     """The recorded states of one obstacle as arrays: time step (M,), x, y, heading, speed and
     acceleration (NaN where the file has none)."""
 
-    def __init__(self, obstacle: Any) -> None:
+    def __init__(self, obstacle: Any, static: bool = False) -> None:
+        self.static = static
         states = [obstacle.initial_state]
-        prediction = obstacle.prediction
+        prediction = getattr(obstacle, "prediction", None)
         trajectory = getattr(prediction, "trajectory", None) if prediction is not None else None
         if trajectory is not None:
             states += list(trajectory.state_list)
@@ -324,7 +333,8 @@ class _Recording:
         ordered = [by_step[k] for k in steps]
         self.obstacle_id = int(obstacle.obstacle_id)
         self.type_name = obstacle.obstacle_type.name
-        self.length = _shape_length(obstacle.obstacle_shape)
+        self.rear, self.front = _shape_extent(obstacle.obstacle_shape)
+        self.length = self.front - self.rear
         self.step = np.array(steps, dtype=np.int64)
         self.x = np.array([float(st.position[0]) for st in ordered])
         self.y = np.array([float(st.position[1]) for st in ordered])
@@ -433,6 +443,22 @@ def _speed_limit(signs: list[tuple[float, float]], ego_arc: float, default: floa
 
 
 # ------------------------------------------------------------------------------------------ scenario
+def _last_step(cr: Any, problems: Any) -> int:
+    """The last recorded time step: of the dynamic obstacles, or (a file without any) the latest goal
+    time of the planning problems."""
+    if cr.dynamic_obstacles:
+        return max(int(o.prediction.final_time_step) if getattr(o, "prediction", None) is not None
+                   else int(o.initial_state.time_step) for o in cr.dynamic_obstacles)
+    steps = [0]
+    for problem in (problems.planning_problem_dict.values() if problems is not None else ()):
+        for state in problem.goal.state_list:
+            step = getattr(state, "time_step", None)
+            end = getattr(step, "end", step)
+            if isinstance(end, (int, float, np.integer, np.floating)) and math.isfinite(end):
+                steps.append(int(end))
+    return max(steps)
+
+
 def _check_args(cfg: Optional[OcpConfig], ego_id: Optional[int], default_speed_limit: Optional[float]) -> OcpConfig:
     if cfg is None:
         cfg = OcpConfig()
@@ -460,17 +486,20 @@ def _scenario_from_file(path: Path, cfg: OcpConfig, ego_id: Optional[int],
     for obstacle in sorted(cr.dynamic_obstacles, key=lambda o: o.obstacle_id):
         if obstacle.obstacle_type.name in VEHICLE_TYPES or (ego_id is not None and obstacle.obstacle_id == ego_id):
             recordings.append(_Recording(obstacle))
-    last_step = max((int(o.prediction.final_time_step) if getattr(o, "prediction", None) is not None
-                     else int(o.initial_state.time_step)) for o in cr.dynamic_obstacles) if cr.dynamic_obstacles else 0
+    # One recorded state; the continuation below keeps a standing car in the ego lane until the end.
+    recordings += [_Recording(obstacle, static=True) for obstacle in sorted(cr.static_obstacles, key=lambda o: o.obstacle_id)
+                   if obstacle.obstacle_type.name in STATIC_VEHICLE_TYPES]
+    last_step = _last_step(cr, problems)
     duration = last_step * dt
     if duration <= 0:
-        raise ValueError(f"{where}: no recorded time span (the dynamic obstacles' last time step is {last_step})")
+        raise ValueError(f"{where}: no recorded time span (no dynamic obstacle or planning-problem goal time "
+                         f"after time step 0)")
 
     ego_rec: Optional[_Recording] = None
     if ego_id is None:
         pp_dict = problems.planning_problem_dict if problems is not None else {}
         if not pp_dict:
-            ids = [r.obstacle_id for r in recordings]
+            ids = [r.obstacle_id for r in recordings if not r.static]
             raise ValueError(f"{where}: no planning problem; pass ego_id, one of the recorded vehicles {ids[:20]}"
                              + (" ..." if len(ids) > 20 else ""))
         pp_id = min(pp_dict)
@@ -480,11 +509,12 @@ def _scenario_from_file(path: Path, cfg: OcpConfig, ego_id: Optional[int],
         ego_v = float(getattr(state, "velocity", None) or 0.0)
         ego_a = float(getattr(state, "acceleration", None) or 0.0)
         ego_length = DEFAULT_EGO_LENGTH
+        ego_front = 0.5 * DEFAULT_EGO_LENGTH
         ego_text = f"ego from planning problem {pp_id}"
     else:
-        matches = [r for r in recordings if r.obstacle_id == ego_id]
+        matches = [r for r in recordings if r.obstacle_id == ego_id and not r.static]
         if not matches:
-            ids = [r.obstacle_id for r in recordings]
+            ids = [r.obstacle_id for r in recordings if not r.static]
             raise ValueError(f"{where}: ego_id {ego_id} is no recorded vehicle; valid ids: {ids[:30]}"
                              + (" ..." if len(ids) > 30 else ""))
         ego_rec = matches[0]
@@ -494,7 +524,7 @@ def _scenario_from_file(path: Path, cfg: OcpConfig, ego_id: Optional[int],
         ego_heading = float(ego_rec.heading[i0]) if np.isfinite(ego_rec.heading[i0]) else 0.0
         ego_v = float(ego_rec.speed[i0]) if np.isfinite(ego_rec.speed[i0]) else 0.0
         ego_a = float(ego_rec.acceleration[i0]) if np.isfinite(ego_rec.acceleration[i0]) else 0.0
-        ego_length = ego_rec.length
+        ego_length, ego_front = ego_rec.length, ego_rec.front
         ego_text = f"ego replaces recorded vehicle {ego_id} (from t={ego_rec.step[0] * dt:.1f} s)"
     if ego_v < 0:
         raise ValueError(f"{where}: the ego's initial velocity is negative ({ego_v})")
@@ -507,13 +537,13 @@ def _scenario_from_file(path: Path, cfg: OcpConfig, ego_id: Optional[int],
     lane_path = _LanePath(lanelets, _ego_lane(lanelets, start, start_arc, reach, ego_xy))
 
     ego_arc = float(lane_path.project(np.array([ego_x]), np.array([ego_y]))[0][0])
-    origin = ego_arc + 0.5 * ego_length  # the ego's front bumper at t = 0 is s = 0
+    origin = ego_arc + ego_front  # the ego's front bumper at t = 0 is s = 0
 
     t0 = (ego_rec.step[0] * dt) if ego_rec is not None else 0.0
     cars: list[TrafficCar] = []
-    dropped = continued = 0
+    dropped = continued = standing = 0
     for rec in recordings:
-        t = rec.step * dt - t0
+        t = np.zeros(1) if rec.static else rec.step * dt - t0
         arc, lateral, path_heading = lane_path.project(rec.x, rec.y)
         v, diff = _along_path_speed(lane_path, rec, t, arc, path_heading)
         lane = lane_path.in_lane(rec.x, rec.y, arc, lateral, diff)
@@ -521,11 +551,11 @@ def _scenario_from_file(path: Path, cfg: OcpConfig, ego_id: Optional[int],
         if not np.any(lane & keep):
             dropped += 1
             continue
-        t, s, v, a, lane = (t[keep], arc[keep] - 0.5 * rec.length - origin, v[keep],
+        t, s, v, a, lane = (t[keep], arc[keep] + rec.rear - origin, v[keep],
                             _acceleration(rec, t, v)[keep], lane[keep])
         if lane[-1] and t[-1] < duration - t0 - 0.5 * dt:
             t, s, v, a, lane = _continue_track(t, s, v, a, lane, dt, duration - t0)
-            continued += 1
+            standing, continued = (standing + 1, continued) if rec.static else (standing, continued + 1)
         track = RecordedTrack(t=t, s=s, v=v, a=a, in_ego_lane=lane)
         cars.append(TrafficCar(name=f"{rec.type_name.lower()}_{rec.obstacle_id}", s0=float(track.s[0]),
                                v0=float(track.v[0]), length=rec.length,
@@ -540,7 +570,7 @@ def _scenario_from_file(path: Path, cfg: OcpConfig, ego_id: Optional[int],
             v = np.maximum(ego_rec.speed, 0.0)
         else:
             v = np.maximum(np.gradient(arc, t), 0.0) if len(t) > 1 else np.zeros(1)
-        ego_track = RecordedTrack(t=t, s=arc + 0.5 * ego_length - origin, v=v, a=_acceleration(ego_rec, t, v),
+        ego_track = RecordedTrack(t=t, s=arc + ego_front - origin, v=v, a=_acceleration(ego_rec, t, v),
                                   in_ego_lane=lane_path.in_lane(ego_rec.x, ego_rec.y, arc, lateral, diff))
         duration = duration - t0
         if duration <= 0:
@@ -551,12 +581,12 @@ def _scenario_from_file(path: Path, cfg: OcpConfig, ego_id: Optional[int],
     else:
         default = min(cfg.v_max, HIGHWAY_SPEED_LIMIT)
         default_text = f"default min(cfg.v_max, {HIGHWAY_SPEED_LIMIT:.2f} m/s highway limit)"
-    limit, limit_text = _speed_limit(_max_speed_signs(cr.lanelet_network, lane_path), ego_arc + 0.5 * ego_length,
+    limit, limit_text = _speed_limit(_max_speed_signs(cr.lanelet_network, lane_path), origin,
                                      default, cfg.v_max, default_text)
 
     description = (f"CommonRoad {cr.scenario_id} (dt {dt:g} s): {ego_text}; ego lane: lanelets {list(lane_path.ids)}; "
-                   f"{len(cars)} recorded non-reactive cars near the ego lane ({dropped} others dropped, {continued} continued "
-                   f"past the end of their recording); {limit_text}")
+                   f"{len(cars)} recorded non-reactive cars near the ego lane ({standing} standing, {dropped} others "
+                   f"dropped, {continued} continued past the end of their recording); {limit_text}")
     logger.debug("%s: %s", path, description)
     return Scenario(name=path.stem, kind="commonroad", seed=0, duration_s=float(duration),
                     ego_x0=(0.0, ego_v, ego_a, 0.0), cars=tuple(cars), speed_limit=limit,
