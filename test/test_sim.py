@@ -13,9 +13,9 @@ from plannetx_ros.core import dynamics
 from plannetx_ros.core.config import OcpConfig
 from plannetx_ros.core.planners import available_planners, make_planner
 from plannetx_ros.core.scenarios import builtin_suite, make_scenario
-from plannetx_ros.core.sim import (BackendPool, ClosedLoopSim, InputBuffer, PlannerRuntimeConfig, run_closed_loop,
-                                   safety_distance)
-from plannetx_ros.core.sim.player import PlayerConfig, control_at
+from plannetx_ros.core.runtime import BackendPool, InputBuffer, PlannerRuntimeConfig
+from plannetx_ros.core.runtime.player import PlayerConfig, control_at
+from plannetx_ros.core.sim import ClosedLoopSim, run_closed_loop, safety_distance
 from plannetx_ros.core.types import Plan, PlanStatus, SpeedLimit
 
 CFG = OcpConfig()
@@ -147,7 +147,7 @@ def test_control_at():
 
 
 def test_core_scenarios_and_sim_import_no_ros():
-    code = ("import sys; import plannetx_ros.core.scenarios, plannetx_ros.core.sim, plannetx_ros.core.sim.player; "
+    code = ("import sys; import plannetx_ros.core.scenarios, plannetx_ros.core.sim, plannetx_ros.core.runtime; "
             "bad = [m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosbags', 'mcap', 'trajectory_msgs', "
             "'std_msgs', 'msg_adapters')]; print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)

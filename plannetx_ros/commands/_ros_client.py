@@ -15,6 +15,7 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.signals import SignalHandlerOptions
 
+from msg_adapters.switch import should_retry
 from msg_adapters.topics import PLANNER_NODE_FQN
 
 
@@ -58,7 +59,7 @@ class RosClient:
             if not fut.done():
                 raise ValueError("planner did not answer the parameter request")
             r = fut.result().results[0]
-            if r.successful or "retry in a moment" not in r.reason or time.monotonic() > deadline:
+            if not should_retry(r.successful, r.reason) or time.monotonic() > deadline:
                 return bool(r.successful), str(r.reason)
             time.sleep(0.1)
 

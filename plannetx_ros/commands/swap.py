@@ -5,6 +5,7 @@ import argparse
 import os
 import time
 
+from msg_adapters.switch import should_retry
 from msg_adapters.topics import PLANNER_NODE_FQN
 
 
@@ -35,7 +36,7 @@ def set_planner(name: str, domain_id: int, node: str = PLANNER_NODE_FQN, timeout
                 raise ValueError(f"{node} did not answer within {timeout:g} s")
             result = fut.result().results[0]
             # the planner builds a backend in the background and asks to retry meanwhile
-            if result.successful or "retry in a moment" not in result.reason or time.monotonic() > deadline:
+            if not should_retry(result.successful, result.reason) or time.monotonic() > deadline:
                 break
             time.sleep(0.1)
         n.destroy_node()

@@ -35,9 +35,10 @@ from trajectory_msgs.msg import JointTrajectory
 
 import msg_adapters as ma
 from msg_adapters.diagnostics import ERROR, WARN
+from msg_adapters.switch import BUILDING, REJECTED, switch_reason
 
 from plannetx_ros.core.planners import available_planners
-from plannetx_ros.core.sim.runtime import (MISSING_LEAD_POLICIES, STALE_LEAD_POLICIES, BackendPool, InputBuffer,
+from plannetx_ros.core.runtime.planner import (MISSING_LEAD_POLICIES, STALE_LEAD_POLICIES, BackendPool, InputBuffer,
                                            PlannerRuntimeConfig, braking_fallback)
 
 from msg_adapters.topics import (CONTROLS, EGO_STATE, LEAD_PREDICTION, NAMESPACE, PLAN, PLANNER_NODE, PLANNER_STATUS,
@@ -47,12 +48,12 @@ from plannetx_ros.offline.provenance import planner_provenance
 
 from ._common import declare_ocp, descriptor, run_main
 
-BUILDING_REASON = "is being built; retry in a moment"
+BUILDING_TEXT = "is being built; retry in a moment"
 _DYNAMIC = ("planner", "max_input_age_s", "stale_lead_policy", "missing_lead_policy", "sync_window_s")
 
 
 class PlannerNode(Node):
-    """Thin shell around ``BackendPool`` + ``InputBuffer`` (plannetx_ros.core.sim.runtime)."""
+    """Thin shell around ``BackendPool`` + ``InputBuffer`` (plannetx_ros.core.runtime)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(PLANNER_NODE, namespace=kwargs.pop("namespace", NAMESPACE), **kwargs)
@@ -130,9 +131,10 @@ class PlannerNode(Node):
                 # a probe: succeeds once the backend is built (building it in the background), switches nothing
                 try:
                     if not self.pool.ready(p.value):
-                        return SetParametersResult(successful=False, reason=f"planner {p.value!r} {BUILDING_REASON}")
+                        return SetParametersResult(successful=False,
+                                                   reason=switch_reason(BUILDING, f"planner {p.value!r} {BUILDING_TEXT}"))
                 except ValueError as exc:
-                    return SetParametersResult(successful=False, reason=str(exc))
+                    return SetParametersResult(successful=False, reason=switch_reason(REJECTED, str(exc)))
         changes = {p.name: p.value for p in params if p.name in _DYNAMIC}
         if not changes:
             return SetParametersResult(successful=True)
@@ -140,12 +142,14 @@ class PlannerNode(Node):
             self._runtime_from(changes)
             if "planner" in changes and not self.pool.ready(changes["planner"]):
                 # never build inside this callback (the executor is single-threaded): the build runs
-                # in the background and the client retries (`plannetx-ros swap` does)
-                raise ValueError(f"planner {changes['planner']!r} {BUILDING_REASON}")
+                # in the background and the client retries (`plannetx-ros swap` does, on the code)
+                reason = switch_reason(BUILDING, f"planner {changes['planner']!r} {BUILDING_TEXT}")
+                self.get_logger().warning(f"rejected parameter change {changes}: {reason}", throttle_duration_sec=5.0)
+                return SetParametersResult(successful=False, reason=reason)
         except ValueError as exc:
-            # a client retries a switch to a backend that is still being built: warn once per 5 s
-            self.get_logger().warning(f"rejected parameter change {changes}: {exc}", throttle_duration_sec=5.0)
-            return SetParametersResult(successful=False, reason=str(exc))
+            reason = switch_reason(REJECTED, str(exc))
+            self.get_logger().warning(f"rejected parameter change {changes}: {reason}", throttle_duration_sec=5.0)
+            return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
     def _apply(self, params: list[Parameter]) -> None:

@@ -24,7 +24,7 @@ import msg_adapters as ma
 from msg_adapters.diagnostics import ERROR, OK, WARN
 
 from plannetx_ros.core.sim.closed_loop import COLLISION, ClosedLoopSim
-from plannetx_ros.core.sim.player import PLAYER_MODES, PlayerConfig, braking_control, control_at
+from plannetx_ros.core.runtime.player import PLAYER_MODES, PlayerConfig, braking_control, control_at
 from plannetx_ros.core.scenarios import SCENARIO_KINDS
 
 from msg_adapters.topics import (CLOCK, CONTROLS, EGO_STATE, LEAD_PREDICTION, LOGGER_STATUS, NAMESPACE, PLAYER_NODE,

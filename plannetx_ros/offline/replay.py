@@ -26,7 +26,7 @@ from msg_adapters.topics import (CONTROLS_TOPIC, DIAGNOSTIC_ARRAY, EGO_STATE_TOP
 
 from plannetx_ros.core.config import OcpConfig
 from plannetx_ros.core.planners import available_planners, make_planner
-from plannetx_ros.core.sim.runtime import InputBuffer, PlannerRuntimeConfig, braking_fallback
+from plannetx_ros.core.runtime.planner import InputBuffer, PlannerRuntimeConfig, braking_fallback
 from plannetx_ros.core.types import SpeedLimit
 
 from .bag import custom_data, read_raw

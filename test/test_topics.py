@@ -1,0 +1,53 @@
+"""The topic contract (msg_adapters.topics) and the switch protocol (msg_adapters.switch)."""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from msg_adapters import switch, topics
+
+
+def test_topic_contract_is_the_design():
+    assert topics.NAMESPACE == "/plannetx"
+    assert topics.NODES == ("scenario_player", "planner", "mcap_logger")
+    assert topics.PLANNER_NODE_FQN == "/plannetx/planner"
+    assert topics.TOPIC_TYPES == {
+        "/plannetx/scenario/ego_state": "trajectory_msgs/msg/JointTrajectory",
+        "/plannetx/scenario/lead_prediction": "trajectory_msgs/msg/JointTrajectory",
+        "/plannetx/scenario/speed_limit": "std_msgs/msg/Float64MultiArray",
+        "/plannetx/planner/plan": "trajectory_msgs/msg/JointTrajectory",
+        "/plannetx/planner/controls": "trajectory_msgs/msg/JointTrajectory",
+        "/plannetx/planner/status": "diagnostic_msgs/msg/DiagnosticArray",
+        "/plannetx/scenario/status": "diagnostic_msgs/msg/DiagnosticArray",
+        "/plannetx/mcap_logger/status": "diagnostic_msgs/msg/DiagnosticArray",
+        "/clock": "rosgraph_msgs/msg/Clock",
+    }
+    assert {topics.fq(t) for t in topics.DEFAULT_LOG_TOPICS} <= set(topics.TOPIC_TYPES)
+    for type_name in set(topics.TOPIC_TYPES.values()):
+        cls = topics.message_class(type_name)
+        assert cls.__name__ == type_name.rsplit("/", 1)[1]
+    with pytest.raises(ValueError, match="pkg/msg/Type"):
+        topics.message_class("std_srvs/srv/Trigger")
+
+
+def test_topic_contract_imports_no_ros_until_asked():
+    code = ("import sys, msg_adapters.topics; bad = [m for m in sys.modules if m.split('.')[0] == 'rclpy']; "
+            "print(bad); sys.exit(1 if bad else 0)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stdout + r.stderr
+    q = topics.interface_qos(7)
+    assert q.depth == 7 and q.reliability.name == "RELIABLE" and q.durability.name == "VOLATILE"
+    assert topics.logger_status_qos().durability.name == "TRANSIENT_LOCAL"
+
+
+def test_switch_reason_codes_drive_the_retry():
+    building = switch.switch_reason(switch.BUILDING, "planner 'plannetx' is being built; retry in a moment")
+    assert switch.reason_code(building) == "building" and switch.should_retry(False, building)
+    rejected = switch.switch_reason(switch.REJECTED, "unknown planner 'x'; retry in a moment")
+    assert switch.reason_code(rejected) == "rejected" and not switch.should_retry(False, rejected)
+    assert not switch.should_retry(True, building)
+    assert switch.reason_code("retry in a moment") is None and not switch.should_retry(False, "retry in a moment")
+    with pytest.raises(ValueError, match="building, rejected"):
+        switch.switch_reason("later", "x")
