@@ -1,14 +1,20 @@
-"""Synthetic scenarios (braking, speed-limit change up/down, cut-in) and the IDM."""
+"""Synthetic scenarios (the built-in kinds and the benchmark kinds), the benchmark suite and the IDM."""
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
+import math
 
 import numpy as np
 import pytest
 
 from plannetx_ros.core.config import OcpConfig
+from plannetx_ros.core.constraints import safety_distance
 from plannetx_ros.core.scenarios import (SCENARIO_KINDS, IdmParams, builtin_suite, idm_acceleration, make_scenario,
                                          parse_scenario)
+from plannetx_ros.core.scenarios import ALL_KINDS, EXTRA_KINDS, suite_counts, synthetic_suite
+from plannetx_ros.core.scenarios.synthetic import suite_accepts
 from plannetx_ros.core.sim import ClosedLoopSim
 
 
@@ -91,3 +97,98 @@ def test_braking_lead_decelerates_and_cut_in_changes_the_lead():
     first = names.index("cut_in")
     assert abs(first * cfg.t_d - cutter.cut_in_time) <= cfg.t_d + 1e-9
     assert all(n != "cut_in" for n in names[:first])
+
+
+# ------------------------------------------------------------------------------------------------ benchmark suite
+def _canon(x):
+    if dataclasses.is_dataclass(x):
+        return {f.name: _canon(getattr(x, f.name)) for f in dataclasses.fields(x)}
+    if isinstance(x, (list, tuple)):
+        return [_canon(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return [_canon(v) for v in x.tolist()]
+    if isinstance(x, (bool, np.bool_)) or x is None or isinstance(x, str):
+        return x if not isinstance(x, np.bool_) else bool(x)
+    return repr(float(x))
+
+
+# sha256 of the canonical form of seeds 0..19: the built-in generators must not change (other tests, the
+# demos and recorded bags depend on them).
+BUILTIN_DIGESTS = {"braking": "b0c655b5d8df238e", "speed_limit_down": "1d87c0ce48029c22", "speed_limit_up": "b6b8124a645bdb4d",
+                   "cut_in": "c8ccd692391fc1fc"}
+
+
+def _digest(kind):
+    return hashlib.sha256(json.dumps([_canon(make_scenario(kind, s)) for s in range(20)]).encode()).hexdigest()[:16]
+
+
+@pytest.mark.parametrize("kind", SCENARIO_KINDS)
+def test_builtin_generators_are_unchanged(kind):
+    assert _digest(kind) == BUILTIN_DIGESTS[kind]
+
+
+@pytest.mark.parametrize("kind", EXTRA_KINDS)
+def test_benchmark_kinds_are_seeded_named_and_parseable(kind):
+    a, b, c = make_scenario(kind, 3), make_scenario(kind, 3), make_scenario(kind, 4)
+    assert a == b and a != c and a.name == f"{kind}_3" and a.kind == kind and a.description
+    assert parse_scenario(f"{kind}_3") == a and parse_scenario(kind, 5) == make_scenario(kind, 5)
+    assert 5.0 <= a.duration_s <= 10.0
+
+
+def test_benchmark_kinds_have_their_features():
+    cfg = OcpConfig()
+    for seed in range(15):
+        low = make_scenario("speed_limit_low", seed).speed_limit
+        assert low.has_change and 5.0 <= low.v_max_2 <= 9.0
+        cs = make_scenario("close_start", seed)
+        lead = cs.cars[0]
+        assert cfg.d_min <= lead.s0 < safety_distance(cfg, cs.ego_x0[1], lead.v0)   # starts inside the distance
+        ov = make_scenario("over_limit", seed)
+        assert ov.ego_x0[1] > ov.speed_limit.v_max_1 + 0.5
+        mc = make_scenario("multi_cut_in", seed)
+        assert 2 <= len(mc.cars) <= 3 and all(c.recorded and c.lane == "adjacent" for c in mc.cars)
+        entries = [float(c.track.t[np.argmax(c.track.in_ego_lane)]) for c in mc.cars]
+        assert entries == sorted(entries)
+        co = make_scenario("cut_out", seed)
+        assert co.cars[0].cut_out_time is not None and co.cars[0].lane == "ego"
+        it = make_scenario("idm_traffic", seed)
+        assert 2 <= len(it.cars) <= 4 and all(not c.recorded and c.lane == "ego" for c in it.cars)
+
+
+def test_stop_and_go_lead_stops_and_restarts():
+    cfg = OcpConfig()
+    for seed in range(5):
+        sc = make_scenario("stop_and_go", seed)
+        sim = ClosedLoopSim(sc, cfg)
+        v = []
+        while not sim.done:
+            v.append(sim._v[0])
+            sim.step(-2.0 if sim.observe().gap < 15.0 else 0.0)
+        v = np.array(v)
+        stop = int(np.argmax(v == 0.0))
+        assert v[stop] == 0.0 and v[-1] > 0.5, sc.name          # standstill, then going again
+
+
+def test_synthetic_suite_shares_names_and_duration():
+    counts = suite_counts(1540)
+    assert set(counts) == set(ALL_KINDS) and sum(counts.values()) == 1540 and set(counts.values()) == {140}
+    assert sum(suite_counts(13).values()) == 13
+    suite = synthetic_suite(1540)
+    names = [s.name for s in suite]
+    assert len(set(names)) == 1540
+    assert 6.3 < np.mean([s.duration_s for s in suite]) < 6.8       # the paper's ~6.5 s
+    assert [s.kind for s in suite[:len(ALL_KINDS)]] == list(ALL_KINDS)   # interleaved: a prefix covers every kind
+    assert all(parse_scenario(n) == s for n, s in zip(names[::97], suite[::97]))
+    assert synthetic_suite(30, seed=2) == synthetic_suite(30, seed=2)
+    assert all(suite_accepts(s) for s in suite)
+    with pytest.raises(ValueError, match="n must be"):
+        synthetic_suite(0)
+
+
+def test_the_suite_skips_builtin_scenarios_with_an_unavoidable_outcome():
+    # cut_in_9: the car cuts in 13 m ahead of an ego that accelerates on the free road; even full
+    # jerk-limited braking hits it (measured with the MPC). The generator keeps it, the suite skips it.
+    assert not suite_accepts(make_scenario("cut_in", 9))
+    assert "cut_in_9" not in {s.name for s in synthetic_suite(1540)}
+    assert suite_accepts(make_scenario("cut_in", 0)) and suite_accepts(make_scenario("braking", 9))
+    assert math.isfinite(make_scenario("speed_limit_down", 0).speed_limit.s_change)

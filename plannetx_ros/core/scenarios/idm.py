@@ -40,9 +40,12 @@ def idm_acceleration(p: IdmParams, v: float, v_des: float, gap: Optional[float] 
                      v_leader: float = 0.0) -> float:
     """IDM acceleration [m/s^2] at speed v towards ``v_des`` (overrides p.v_des, e.g. a speed limit),
     behind a leader at bumper gap ``gap`` [m] driving ``v_leader`` (None = free road). Clipped to
-    [-b_max, a_max]."""
-    v_des = max(v_des, 0.1)
-    free = 1.0 - (max(v, 0.0) / v_des) ** p.delta
+    [-b_max, a_max]. ``v_des <= 0`` means "stop": brake at ``b_max`` while moving, stay at rest
+    (the IDM's free-road term has no standstill for v_des -> 0, the car would creep)."""
+    if v_des <= 0.0:
+        free = -math.inf if v > 0.0 else 0.0
+    else:
+        free = 1.0 - (max(v, 0.0) / max(v_des, 0.1)) ** p.delta
     inter = 0.0
     if gap is not None:
         s_star = p.s0 + max(0.0, v * p.t_headway + v * (v - v_leader) / (2.0 * math.sqrt(p.a_max * p.b_comf)))
