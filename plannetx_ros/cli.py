@@ -22,14 +22,23 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "plan": ("plannetx_ros.commands.plan", "solve one planning problem given on the command line and print the plan"),
     "planners": ("plannetx_ros.commands.planners", "list the registered planner backends"),
     "dataset": ("plannetx_ros.commands.dataset", "generate the expert dataset (sharded, resumable) with the mpc backend"),
+    "aggregate": ("plannetx_ros.commands.aggregate", "closed-loop data aggregation (DAgger): MPC labels on the states a policy visits"),
     "train": ("plannetx_ros.commands.train", "train a learned planner (plannetx, plannetx_enc, bc, plannetx_lu) from YAML"),
     "evaluate": ("plannetx_ros.commands.evaluate", "open-loop metrics on the test set (the paper's Table 1)"),
     "bench-planners": ("plannetx_ros.commands.bench_planners", "planning/policy time of all planners (paper method)"),
     "launch": ("plannetx_ros.commands.launch", "start scenario_player, planner and mcap_logger as processes (one domain)"),
     "swap": ("plannetx_ros.commands.swap", "switch the running planner node's backend: `swap NAME`"),
     "bag-info": ("plannetx_ros.commands.bag_info", "topics, counts, duration and planner switches of a bag"),
+    "bag-reindex": ("plannetx_ros.commands.bag_reindex", "rebuild metadata.yaml and a readable file of a bag (after a crash)"),
+    "play": ("plannetx_ros.commands.play", "publish a bag's recorded topics into the graph (like `ros2 bag play`)"),
+    "replay": ("plannetx_ros.commands.replay", "re-plan a bag's recorded inputs offline through any backend into a new bag"),
+    "compare": ("plannetx_ros.commands.compare", "compare bags: plan differences, driven metrics, timing; report.md, JSON, plots"),
     "demo-nodes": ("plannetx_ros.commands.demo_nodes", "three-node closed loop with a runtime swap, bags and a summary"),
     "bench-ros": ("plannetx_ros.commands.bench_ros", "ROS benchmarks: `bench-ros latency`, `bench-ros logger`"),
+    "benchmark": ("plannetx_ros.commands.benchmark",
+                  "closed-loop benchmark of planners vs the MPC (the paper's Table 2), parallel or on Ray"),
+    "compress": ("plannetx_ros.commands.compress", "compressed PlanNetX from a recipe (l1-structured pruning, int8, fp16)"),
+    "export-onnx": ("plannetx_ros.commands.export_onnx", "export a checkpoint's roll-out or policy to ONNX: `export-onnx CHECKPOINT OUT`"),
 }
 
 

@@ -16,6 +16,12 @@ def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--shard-size", type=int, default=2000, help="instances per shard (resume granularity)")
     p.add_argument("--seed", type=int, default=0, help="base seed (each split and shard derives its own)")
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--widened", action="store_true",
+                   help="the widened distribution: limits down to 3 m/s, standstill and following leads, cut-outs, "
+                        "second cut-ins (core/sampling.py); default: the paper's")
+    p.add_argument("--slack-keep", type=float, default=1e-3,
+                   help="keep instances whose optimal plan violates the safety distance by at most this [m] "
+                        "(default 1e-3: the paper's crash-free filter)")
     p.add_argument("--overspeed", action="store_true",
                    help="initial speed up to v_max regardless of the current limit (sampling.py)")
     p.set_defaults(func=run)
@@ -46,7 +52,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"OcpConfig hash {cfg.config_hash()}, seed {args.seed}, {args.workers} worker(s)")
     for split in splits:
         dcfg = DatasetConfig(split=split, n_samples=sizes[split], shard_size=args.shard_size,
-                             seed=args.seed, workers=args.workers, overspeed=args.overspeed)
+                             seed=args.seed, workers=args.workers, overspeed=args.overspeed,
+                             widened=args.widened, slack_keep=args.slack_keep)
         t0 = time.perf_counter()
         stats = generate(Path(args.out) / split, cfg, dcfg, progress=lambda i, s=split: _bar(i, s))
         print()

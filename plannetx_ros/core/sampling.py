@@ -31,13 +31,16 @@ class SampleInfo:
 
 
 def sample_problem(rng: np.random.Generator, cfg: OcpConfig, p_change: float = 1 / 3,
-                   p_cutin: float = 1 / 3, overspeed: bool = False) -> tuple[PlanningProblem, SampleInfo]:
+                   p_cutin: float = 1 / 3, overspeed: bool = False,
+                   widened: bool = False) -> tuple[PlanningProblem, SampleInfo]:
     """One random problem and what was drawn. Deterministic for a given generator state.
 
     The speed limit in force at s = 0 is part of the instance's box, so by default the initial
     speed is uniform in [v_min, min(v_max, v_max_1)]. ``overspeed=True`` draws it in
     [v_min, v_max] regardless of the limit (instances that start up to 26 m/s too fast; the plan is
-    then the least-violating one).
+    then the least-violating one). ``widened=True`` adds what real traffic produces and the paper's
+    ranges leave out (draws appended after the paper's, so the paper's part of an instance is the
+    same as without): see :func:`_widen`.
     """
     n, c = cfg.horizon, cfg
     v1 = rng.uniform(10.0, c.v_max)
@@ -60,7 +63,51 @@ def sample_problem(rng: np.random.Generator, cfg: OcpConfig, p_change: float = 1
         limit = (v1, rng.uniform(10.0, c.v_max), rng.uniform(5.0, 150.0))
     else:
         limit = (v1, v1, float("inf"))
+    if widened:
+        x0, lead, limit = _widen(rng, cfg, x0, lead, limit, overspeed)
     return PlanningProblem(x0=x0, lead=lead, speed_limit=limit), SampleInfo(has_change, has_cutin, k_c)
+
+
+WIDE_V_LOW = 3.0   # m/s: lowest speed limit of the widened distribution (city and work-zone limits)
+
+
+def _widen(rng: np.random.Generator, cfg: OcpConfig, x0: np.ndarray, lead: np.ndarray, limit: tuple,
+           overspeed: bool) -> tuple[np.ndarray, np.ndarray, tuple]:
+    """The widened part of an instance, each with its own probability:
+
+    - 0.25: the limits redrawn in [WIDE_V_LOW, v_max] (below the paper's 10 m/s), the speed kept in its box;
+    - 0.15: the lead stands still (v = a = 0), 0.15: it follows at 0.6-1.6 times the safety distance
+      at about the ego's speed (the state a following car is in most of the time);
+    - 0.2: a cut-out: from a random stage the prediction is that of a car 5-120 m farther ahead;
+    - 0.15: a second cut-in after a random stage (a closer car).
+    """
+    n, c = cfg.horizon, cfg
+    x0 = x0.copy()
+    lead = lead.copy()
+    v1, v2, sc = limit
+    if rng.uniform() < 0.25:
+        v1 = rng.uniform(WIDE_V_LOW, c.v_max)
+        v2 = rng.uniform(WIDE_V_LOW, c.v_max) if np.isfinite(sc) else v1
+        if not overspeed:
+            x0[1] = min(x0[1], v1)
+    u = rng.uniform()
+    if u < 0.15:
+        lead[:] = predict_lead(lead[0, 0], 0.0, 0.0, n, c.t_d, c.t_acc)
+    elif u < 0.30:
+        vl = max(0.0, x0[1] + rng.uniform(-3.0, 3.0))
+        need = max((x0[1] ** 2 - vl ** 2) / (2 * c.a_brake) + x0[1] * c.t_brake, c.d_min)
+        lead[:] = predict_lead(need * rng.uniform(0.6, 1.6), vl, rng.uniform(-2.0, 1.5), n, c.t_d, c.t_acc)
+    if rng.uniform() < 0.2:
+        k_o = int(rng.integers(1, n + 1))
+        far = lead[k_o, 0] + rng.uniform(5.0, 120.0)
+        lead[k_o:] = predict_lead(far, rng.uniform(c.v_min, c.v_max), rng.uniform(-2.0, 2.0), n - k_o, c.t_d, c.t_acc)
+    if rng.uniform() < 0.15:
+        k_c = int(rng.integers(1, n + 1))
+        gap_k = lead[k_c, 0]
+        s_new = rng.uniform(min(c.d_min, gap_k), gap_k)
+        lead[k_c:] = predict_lead(s_new, rng.uniform(c.v_min, c.v_max), rng.uniform(c.a_min, c.a_max),
+                                  n - k_c, c.t_d, c.t_acc)
+    return x0, lead, (v1, v2, sc)
 
 
 def is_crash_free(max_distance_slack: float, tol: float = 1e-3) -> bool:

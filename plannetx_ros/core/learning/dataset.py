@@ -51,7 +51,12 @@ class DatasetConfig:
 
     split: one of ``SPLITS``; n_samples: accepted instances wanted; shard_size: instances per shard;
     seed: base seed; workers: processes (1 = in-process); p_change / p_cutin: the paper's 1/3;
-    overspeed: initial speed uniform up to v_max regardless of the current limit (see sampling.py).
+    overspeed: initial speed uniform up to v_max regardless of the current limit (see sampling.py);
+    widened: the widened distribution (``sampling._widen``: limits down to 3 m/s, standstill and
+    following leads, cut-outs, second cut-ins); slack_keep [m]: keep instances whose optimal plan
+    violates the safety distance by at most this (the paper's filter is 1e-3: crash-free only; a
+    larger value keeps instances with a small unavoidable violation, labelled by the MPC's
+    least-violating plan).
     """
 
     split: str = "train"
@@ -62,8 +67,14 @@ class DatasetConfig:
     p_change: float = 1.0 / 3.0
     p_cutin: float = 1.0 / 3.0
     overspeed: bool = False
+    widened: bool = False
+    slack_keep: float = 1e-3
 
     def __post_init__(self) -> None:
+        if not isinstance(self.widened, bool):
+            raise ValueError(f"DatasetConfig.widened must be a bool, got {self.widened!r}")
+        if not (isinstance(self.slack_keep, (int, float)) and 0.0 <= self.slack_keep <= 100.0):
+            raise ValueError(f"DatasetConfig.slack_keep must be in [0, 100] m, got {self.slack_keep!r}")
         if not isinstance(self.overspeed, bool):
             raise ValueError(f"DatasetConfig.overspeed must be a bool, got {self.overspeed!r}")
         if self.split not in SPLITS:
@@ -129,17 +140,18 @@ def _solve_shard(args: tuple) -> dict:
     tried = rejected_crash = rejected_fail = rejected_infeasible = 0
     t0 = time.perf_counter()
     while len(out["x0"]) < want:
-        problem, info = sample_problem(rng, cfg, dcfg.p_change, dcfg.p_cutin, overspeed=dcfg.overspeed)
+        problem, info = sample_problem(rng, cfg, dcfg.p_change, dcfg.p_cutin, overspeed=dcfg.overspeed,
+                                       widened=dcfg.widened)
         tried += 1
         plan = mpc.plan(problem)
         st = plan.status
         if st.fallback_used or not np.all(np.isfinite(plan.states)):
             rejected_fail += 1
             continue
-        if not is_crash_free(st.max_slack):
+        if not is_crash_free(st.max_slack, dcfg.slack_keep):
             rejected_crash += 1  # the paper's filter: a crash is unavoidable
             continue
-        if not st.success:
+        if not st.success and st.max_violation > 1e-4:
             rejected_infeasible += 1  # e.g. a start beyond a hard bound (least-violating plan only)
             continue
         out["x0"].append(problem.x0)
@@ -176,6 +188,7 @@ def _manifest(cfg: OcpConfig, dcfg: DatasetConfig) -> dict:
     return {"format_version": FORMAT_VERSION, "split": dcfg.split, "seed": dcfg.seed,
             "n_samples": dcfg.n_samples, "shard_size": dcfg.shard_size, "p_change": dcfg.p_change,
             "p_cutin": dcfg.p_cutin, "overspeed": dcfg.overspeed, "sampler": sampler_fingerprint(),
+            **({"widened": True, "slack_keep": dcfg.slack_keep} if dcfg.widened or dcfg.slack_keep != 1e-3 else {}),
             "ocp_config": cfg.to_dict(), "ocp_config_hash": cfg.config_hash()}
 
 
@@ -186,6 +199,10 @@ def _check_manifest(path: Path, want: dict) -> None:
         raise ValueError(f"{path.parent}: dataset was made for OcpConfig hash {have.get('ocp_config_hash')}, "
                          f"not {want['ocp_config_hash']}; use another output folder (shards of different "
                          "OcpConfigs are never mixed)")
+    for key in ("widened", "slack_keep"):
+        if have.get(key) != want.get(key):
+            raise ValueError(f"{path.parent}: existing dataset has {key}={have.get(key)!r}, requested "
+                             f"{want.get(key)!r}; use another output folder or the same options to resume")
     for key in ("split", "seed", "shard_size", "p_change", "p_cutin", "overspeed", "sampler"):
         if key in ("overspeed", "sampler") and key not in have:
             raise ValueError(f"{path.parent}: existing dataset predates the sampler fingerprint; its shards "
@@ -306,11 +323,21 @@ class ExpertData:
 
 
 def load(path: str | Path, cfg: Optional[OcpConfig] = None, limit: Optional[int] = None) -> ExpertData:
-    """Load a split folder (all complete shards, in index order).
+    """Load a split folder (all complete shards, in index order), or several: ``"a,b"`` concatenates
+    the folders in that order (e.g. sampled data and closed-loop aggregation data); ``limit`` then
+    applies to the total.
 
-    Raises ValueError if the folder has no shards, the shards disagree on the OcpConfig, or ``cfg``
+    Raises ValueError if a folder has no shards, the shards disagree on the OcpConfig, or ``cfg``
     is given and has another hash.
     """
+    if isinstance(path, str) and "," in path:
+        parts = [load(p.strip(), cfg) for p in path.split(",") if p.strip()]
+        if len({d.ocp_config_hash for d in parts}) > 1:
+            raise ValueError(f"{path}: the folders were made for different OcpConfigs")
+        cat = {k: np.concatenate([getattr(d, k) for d in parts])[:limit] for k in ("x0", "P", "X", "U", "max_slack")}
+        identity = {"parts": [d.identity for d in parts], "n": int(cat["x0"].shape[0]),
+                    "ocp_config_hash": parts[0].ocp_config_hash}
+        return ExpertData(T=parts[0].T, ocp_config_hash=parts[0].ocp_config_hash, identity=identity, **cat)
     folder = Path(path)
     mpath = folder / "manifest.json"
     if not mpath.exists():
