@@ -296,6 +296,28 @@ def test_empty_road_and_a_parked_vehicle(tmp_path):
     assert res.ego[-1, 1] < 0.1 and np.nanmin(res.gaps) >= OcpConfig().d_min - 0.1
 
 
+@pytest.mark.filterwarnings("ignore:.*has no lanelet type:UserWarning")
+def test_uncertain_state_values_use_the_middle_of_their_range(tmp_path, scenarios):
+    """A recorded state whose speed and heading are intervals (CommonRoad's uncertain values) is read
+    at the middle of each interval."""
+    from commonroad.common.util import AngleInterval, Interval
+    from commonroad.common.writer.file_writer_interface import OverwriteExistingFile
+    from commonroad.common.writer.file_writer_xml import XMLFileWriter
+
+    cr, problems = _read_cr(DATA / "USA_US101-4_1_T-1.xml")
+    state = cr.obstacle_by_id(451).initial_state
+    state.velocity = Interval(state.velocity - 0.5, state.velocity + 0.5)
+    state.orientation = AngleInterval(state.orientation - 0.01, state.orientation + 0.01)
+    out = tmp_path / "uncertain.xml"
+    XMLFileWriter(cr, problems, author="test", affiliation="test", source="test").write_to_file(
+        str(out), OverwriteExistingFile.ALWAYS)
+    assert "intervalStart" in out.read_text()
+    [sc] = load_commonroad(out)
+    got = next(c for c in sc.cars if c.name == "car_451")
+    want = next(c for c in scenarios["USA_US101-4_1_T-1"].cars if c.name == "car_451")
+    assert got.v0 == pytest.approx(want.v0, abs=1e-3) and got.s0 == pytest.approx(want.s0, abs=1e-3)
+
+
 @pytest.mark.parametrize("make, needle", [
     (lambda d: d / "missing.xml", "does not exist"),
     (lambda d: d, r"no \*\.xml files"),

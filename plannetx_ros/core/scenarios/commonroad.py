@@ -310,6 +310,44 @@ def _ego_lane(lanelets: _Lanelets, start: int, start_arc: float, reach: float,
 
 
 # ------------------------------------------------------------------------------------------ recordings
+def _number(value: Any) -> float:
+    """A state value as a number: a scalar as it is, an uncertain one (commonroad-io ``Interval``,
+    ``AngleInterval``) as the middle of its range; NaN where there is none."""
+    if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
+        return float(value)
+    start, end = getattr(value, "start", None), getattr(value, "end", None)
+    if isinstance(start, (int, float, np.integer, np.floating)) and isinstance(end, (int, float, np.integer, np.floating)):
+        return 0.5 * (float(start) + float(end))
+    return math.nan
+
+
+def _point(value: Any) -> Optional[np.ndarray]:
+    """A state position as (2,): a point as it is, an uncertain one (a shape or occupancy) as its
+    centre; None where there is none."""
+    if value is None:
+        return None
+    if isinstance(value, (np.ndarray, list, tuple)) and np.shape(value) == (2,):
+        return np.asarray(value, dtype=np.float64)
+    geometry = getattr(value, "shapely_object", None)
+    if geometry is not None and not geometry.is_empty:
+        c = geometry.centroid
+        return np.array([c.x, c.y])
+    center = getattr(value, "center", None)
+    if center is not None and np.shape(center) == (2,):
+        return np.asarray(center, dtype=np.float64)
+    return None
+
+
+def _step(value: Any) -> Optional[int]:
+    """A state's time step: an int, or an interval of one step; None otherwise."""
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        return int(value)
+    start, end = getattr(value, "start", None), getattr(value, "end", None)
+    if start is not None and start == end and float(start).is_integer():
+        return int(start)
+    return None
+
+
 class _Recording:
     """The recorded states of one obstacle as arrays: time step (M,), x, y, heading, speed and
     acceleration (NaN where the file has none)."""
@@ -323,25 +361,24 @@ class _Recording:
             states += list(trajectory.state_list)
         by_step = {}
         for st in states:
-            step = getattr(st, "time_step", None)
-            pos = getattr(st, "position", None)
-            if isinstance(step, (int, np.integer)) and pos is not None and np.shape(pos) == (2,):
-                by_step[int(step)] = st
+            step, pos = _step(getattr(st, "time_step", None)), _point(getattr(st, "position", None))
+            if step is not None and pos is not None and np.all(np.isfinite(pos)):
+                by_step[step] = (st, pos)
         if not by_step:
-            raise ValueError(f"obstacle {obstacle.obstacle_id} has no recorded state with a position")
+            raise ValueError(f"obstacle {obstacle.obstacle_id} has no recorded state with a time step and a position")
         steps = sorted(by_step)
-        ordered = [by_step[k] for k in steps]
+        ordered = [by_step[k][0] for k in steps]
         self.obstacle_id = int(obstacle.obstacle_id)
         self.type_name = obstacle.obstacle_type.name
         self.rear, self.front = _shape_extent(obstacle.obstacle_shape)
         self.length = self.front - self.rear
         self.step = np.array(steps, dtype=np.int64)
-        self.x = np.array([float(st.position[0]) for st in ordered])
-        self.y = np.array([float(st.position[1]) for st in ordered])
+        self.x = np.array([by_step[k][1][0] for k in steps])
+        self.y = np.array([by_step[k][1][1] for k in steps])
 
         def field(name: str) -> np.ndarray:
-            return np.array([float(v) if (v := getattr(st, name, None)) is not None and np.isscalar(v) else np.nan
-                             for st in ordered])
+            values = np.array([_number(getattr(st, name, None)) for st in ordered])
+            return np.where(np.isfinite(values), values, np.nan)
 
         speed, speed_y, heading = field("velocity"), field("velocity_y"), field("orientation")
         if np.all(np.isfinite(speed_y)) and np.all(np.isfinite(speed)):  # point-mass states: (vx, vy)
@@ -483,12 +520,20 @@ def _scenario_from_file(path: Path, cfg: OcpConfig, ego_id: Optional[int],
     lanelets = _Lanelets(cr.lanelet_network)
 
     recordings: list[_Recording] = []
-    for obstacle in sorted(cr.dynamic_obstacles, key=lambda o: o.obstacle_id):
-        if obstacle.obstacle_type.name in VEHICLE_TYPES or (ego_id is not None and obstacle.obstacle_id == ego_id):
-            recordings.append(_Recording(obstacle))
-    # One recorded state; the continuation below keeps a standing car in the ego lane until the end.
-    recordings += [_Recording(obstacle, static=True) for obstacle in sorted(cr.static_obstacles, key=lambda o: o.obstacle_id)
-                   if obstacle.obstacle_type.name in STATIC_VEHICLE_TYPES]
+    unreadable: list[int] = []
+    # A static obstacle has one recorded state; the continuation below keeps it standing until the end.
+    candidates = [(o, False) for o in sorted(cr.dynamic_obstacles, key=lambda o: o.obstacle_id)
+                  if o.obstacle_type.name in VEHICLE_TYPES or (ego_id is not None and o.obstacle_id == ego_id)]
+    candidates += [(o, True) for o in sorted(cr.static_obstacles, key=lambda o: o.obstacle_id)
+                   if o.obstacle_type.name in STATIC_VEHICLE_TYPES]
+    for obstacle, static in candidates:
+        try:
+            recordings.append(_Recording(obstacle, static=static))
+        except ValueError as exc:
+            if not static and obstacle.obstacle_id == ego_id:
+                raise ValueError(f"{where}: recorded vehicle {ego_id} cannot be the ego: {exc}") from None
+            logger.warning("%s: obstacle %s skipped: %s", where, obstacle.obstacle_id, exc)
+            unreadable.append(int(obstacle.obstacle_id))
     last_step = _last_step(cr, problems)
     duration = last_step * dt
     if duration <= 0:
@@ -504,10 +549,12 @@ def _scenario_from_file(path: Path, cfg: OcpConfig, ego_id: Optional[int],
                              + (" ..." if len(ids) > 20 else ""))
         pp_id = min(pp_dict)
         state = pp_dict[pp_id].initial_state
-        ego_x, ego_y = float(state.position[0]), float(state.position[1])
-        ego_heading = float(getattr(state, "orientation", None) or 0.0)
-        ego_v = float(getattr(state, "velocity", None) or 0.0)
-        ego_a = float(getattr(state, "acceleration", None) or 0.0)
+        position = _point(getattr(state, "position", None))
+        if position is None or not np.all(np.isfinite(position)):
+            raise ValueError(f"{where}: planning problem {pp_id} has no initial position")
+        ego_x, ego_y = float(position[0]), float(position[1])
+        values = [_number(getattr(state, name, None)) for name in ("orientation", "velocity", "acceleration")]
+        ego_heading, ego_v, ego_a = (v if math.isfinite(v) else 0.0 for v in values)
         ego_length = DEFAULT_EGO_LENGTH
         ego_front = 0.5 * DEFAULT_EGO_LENGTH
         ego_text = f"ego from planning problem {pp_id}"
@@ -584,9 +631,10 @@ def _scenario_from_file(path: Path, cfg: OcpConfig, ego_id: Optional[int],
     limit, limit_text = _speed_limit(_max_speed_signs(cr.lanelet_network, lane_path), origin,
                                      default, cfg.v_max, default_text)
 
+    skipped = f", unreadable obstacles skipped: {unreadable}" if unreadable else ""
     description = (f"CommonRoad {cr.scenario_id} (dt {dt:g} s): {ego_text}; ego lane: lanelets {list(lane_path.ids)}; "
                    f"{len(cars)} recorded non-reactive cars near the ego lane ({standing} standing, {dropped} others "
-                   f"dropped, {continued} continued past the end of their recording); {limit_text}")
+                   f"dropped, {continued} continued past the end of their recording{skipped}); {limit_text}")
     logger.debug("%s: %s", path, description)
     return Scenario(name=path.stem, kind="commonroad", seed=0, duration_s=float(duration),
                     ego_x0=(0.0, ego_v, ego_a, 0.0), cars=tuple(cars), speed_limit=limit,
@@ -607,5 +655,12 @@ def load_commonroad(path: PathLike, cfg: Optional[OcpConfig] = None, ego_id: Opt
     file that is not CommonRoad XML, an ``ego_id`` that is not recorded, or an ego off the road.
     """
     cfg = _check_args(cfg, ego_id, default_speed_limit)
-    return [_scenario_from_file(f, cfg, None if ego_id is None else int(ego_id), default_speed_limit)
-            for f in _xml_files(path)]
+    scenarios = []
+    for f in _xml_files(path):
+        try:
+            scenarios.append(_scenario_from_file(f, cfg, None if ego_id is None else int(ego_id), default_speed_limit))
+        except ValueError as exc:
+            if str(exc).startswith(str(f)):
+                raise
+            raise ValueError(f"{f}: {exc}") from None
+    return scenarios
