@@ -199,6 +199,9 @@ def run_loop(domain_id: int, scenario: str, seed: int, planner: str, bag: Option
         group.start("scenario_player", {"scenario": scenario, "seed": seed, "mode": mode, "exit_on_done": exit_on_done,
                                         "wait_for_subscribers": 2 if bag is not None else 1,
                                         "wait_for_logger": bag is not None,
+                                        # the planner subscribes once its preload is built (all backends
+                                        # by default: minutes on a loaded machine); never start without it
+                                        "wait_for_planner_s": 600.0,
                                         **extra.get("scenario_player", {})})
         if on_started is not None:
             on_started(group)

@@ -150,6 +150,7 @@ class McapLoggerNode(Node):
         self._subs: dict[str, Any] = {}
         self._provenance: dict[str, dict[str, str]] = {}
         self._dirty = False  # written since the last flush
+        self.flushed = 0     # messages on disk at the last flush (all of them survive a SIGKILL)
         self._status_total = -1
         self._qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.config.qos_depth,
                                durability=DurabilityPolicy.VOLATILE,
@@ -247,13 +248,15 @@ class McapLoggerNode(Node):
             if self._dirty and not self._closed:
                 self._writer.flush()
                 self._dirty = False
+                self.flushed = self._writer.message_count
 
     def publish_status(self) -> None:
         total = self.total()
         self._status_total = total
         values = {"output": str(self.path), "received": total, "bytes": self.bytes,
                   "topics": len(self.config.topics), "connected": len(self._connected),
-                  "connected_topics": ",".join(self._connected), "files": len(self._writer.files)}
+                  "connected_topics": ",".join(self._connected), "files": len(self._writer.files),
+                  "flushed": self.flushed}
         values.update({f"count:{k}": v for k, v in self.counts.items()})
         self.pub_status.publish(ma.diagnostic_msg(ma.LOGGER_STATUS_NAME, self.get_clock().now().nanoseconds, 0,
                                                   f"{total} messages", values))

@@ -103,7 +103,7 @@ def pair_stats(a: BagRun, b: BagRun) -> dict[str, Any]:
     else:
         out["open_loop"] = out["first_control"] = None
     ce = sorted(set(a.ego) & set(b.ego))
-    if len(ce) >= 1 and a.scenario and b.scenario:
+    if ce:
         d = trajectory_distance(np.stack([a.ego[s] for s in ce]), np.stack([b.ego[s] for s in ce]))
         out["driven"] = {"steps": len(ce), "d_s": d[0], "d_v": d[1], "d_a": d[2]}
     else:

@@ -1,0 +1,236 @@
+"""The ``bag_player`` node (``/plannetx/bag_player``): publishes a bag's recorded topics with their
+recorded timing and QoS, so a live planner (any backend) re-plans a recorded drive and the logger
+records its answers: what ``ros2 bag play`` does, for installs without the ROS CLI.
+
+The bag is read with ``rosbags`` (the exact recorded CDR bytes are published, never re-serialized).
+Message i is published at wall time ``start + (t_i - t_start) / rate``, t_i its recorded log time and
+t_start the bag's first log time plus ``start_offset_s``. ``topics`` selects what is played (default:
+the scenario inputs and ``/clock``, so a live planner answers instead of the recorded one; ``["*"]``
+= every recorded topic); each topic is published with the first QoS profile its recorded publishers
+offered (``offered_qos_profiles``), else the interface QoS. ``clock_hz`` > 0 publishes the bag's
+playback time (recorded log time) on ``/clock`` at that rate (for a bag without a recorded
+``/clock``). ``loop`` starts again at the end. Before the first message the node waits until every
+played topic has ``wait_for_subscribers`` matched subscriptions (at most ``wait_timeout_s``); after the
+last it keeps its publishers for ``linger_s``, so subscribers take every sample before the process
+exits.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+from typing import Any, Optional
+
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+import msg_adapters as ma
+from msg_adapters.topics import (CLOCK, CLOCK_TYPE, EGO_STATE_TOPIC, LEAD_PREDICTION_TOPIC, NAMESPACE,
+                                 SCENARIO_STATUS_TOPIC, SPEED_LIMIT_TOPIC, interface_qos, message_class)
+
+from ._common import descriptor
+
+BAG_PLAYER_NODE = "bag_player"
+DEFAULT_PLAY_TOPICS = (EGO_STATE_TOPIC, LEAD_PREDICTION_TOPIC, SPEED_LIMIT_TOPIC, SCENARIO_STATUS_TOPIC, CLOCK)
+
+
+@dataclasses.dataclass(frozen=True)
+class BagPlayerConfig:
+    """bag: bag folder or .mcap file; rate: playback speed factor (> 0); start_offset_s [s]: skip the
+    bag's first seconds; loop: play again at the end; topics: fully qualified names to play ('*' =
+    all); clock_hz [Hz]: publish the playback time on /clock (0 = off); wait_for_subscribers: start
+    once every played topic has this many subscriptions; wait_timeout_s [s, wall]: start anyway after
+    this; linger_s [s, wall]: keep publishers after the last message; exit_on_done: exit at the end."""
+
+    bag: str = ""
+    rate: float = 1.0
+    start_offset_s: float = 0.0
+    loop: bool = False
+    topics: tuple[str, ...] = DEFAULT_PLAY_TOPICS
+    clock_hz: float = 0.0
+    wait_for_subscribers: int = 0
+    wait_timeout_s: float = 30.0
+    linger_s: float = 1.0
+    exit_on_done: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "topics", tuple(self.topics))
+        if not self.bag:
+            raise ValueError("bag: a bag folder or .mcap file is required")
+        if not self.topics:
+            raise ValueError("topics: must not be empty (use ['*'] for every recorded topic)")
+        for name, lo, hi in (("rate", 1e-3, 1e3), ("start_offset_s", 0.0, 1e9), ("clock_hz", 0.0, 1e4),
+                             ("wait_timeout_s", 0.0, 3600.0), ("linger_s", 0.0, 3600.0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi:
+                raise ValueError(f"{name}: must be a number in [{lo}, {hi}], got {v!r}")
+        if isinstance(self.wait_for_subscribers, bool) or not isinstance(self.wait_for_subscribers, int) \
+                or self.wait_for_subscribers < 0:
+            raise ValueError(f"wait_for_subscribers: must be an int >= 0, got {self.wait_for_subscribers!r}")
+
+
+def qos_from_recorded(profiles: Any) -> QoSProfile:
+    """The rclpy QoS of the first recorded offered profile (rosbags ``Qos``), else the interface QoS."""
+    if not profiles:
+        return interface_qos()
+    q = profiles[0]
+    history = HistoryPolicy.KEEP_ALL if q.history.name == "KEEP_ALL" else HistoryPolicy.KEEP_LAST
+    return QoSProfile(history=history, depth=max(int(q.depth), 1),
+                      reliability=ReliabilityPolicy.BEST_EFFORT if q.reliability.name == "BEST_EFFORT"
+                      else ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if q.durability.name == "TRANSIENT_LOCAL"
+                      else DurabilityPolicy.VOLATILE)
+
+
+def load_bag(path: str, topics: tuple[str, ...]) -> tuple[list[tuple[str, int, bytes]], dict[str, tuple[str, Any]]]:
+    """The selected messages [(topic, log ns, CDR)] in log order and {topic: (type, offered QoS list)}."""
+    from plannetx_ros.offline.bag import _reader
+    from plannetx_ros.offline.bagfile import check_bag
+
+    bag = check_bag(path)
+    with _reader(bag) as r:
+        conns = [c for c in r.connections if "*" in topics or c.topic in topics]
+        if not conns:
+            raise ValueError(f"{path}: none of the topics {list(topics)} is in the bag "
+                             f"(it has {sorted({c.topic for c in r.connections})})")
+        meta = {c.topic: (c.msgtype, getattr(c.ext, "offered_qos_profiles", [])) for c in conns}
+        msgs = [(c.topic, t, bytes(raw)) for c, t, raw in r.messages(connections=conns)]
+    return msgs, meta
+
+
+class BagPlayerNode(Node):
+    """Publishes a bag's messages on their recorded schedule (``step()`` does the work; main() loops)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(BAG_PLAYER_NODE, namespace=kwargs.pop("namespace", NAMESPACE), **kwargs)
+        ro = dict(read_only=True)
+        d = self.declare_parameter
+        d("bag", "", descriptor("bag folder (metadata.yaml + .mcap) or .mcap file to play", **ro))
+        d("rate", 1.0, descriptor("playback speed factor", float_range=(1e-3, 1e3), **ro))
+        d("start_offset_s", 0.0, descriptor("skip the bag's first seconds", float_range=(0.0, 1e9), **ro))
+        d("loop", False, descriptor("play again from the start at the end", **ro))
+        d("topics", list(DEFAULT_PLAY_TOPICS), descriptor("fully qualified topics to play ('*' = all)", **ro))
+        d("clock_hz", 0.0, descriptor("publish the playback time on /clock at this rate (0 = off)",
+                                      float_range=(0.0, 1e4), **ro))
+        d("wait_for_subscribers", 0, descriptor("start once every played topic has this many subscriptions",
+                                                int_range=(0, 100), **ro))
+        d("wait_timeout_s", 30.0, descriptor("start anyway after this wall time", float_range=(0.0, 3600.0), **ro))
+        d("linger_s", 1.0, descriptor("keep the publishers this long after the last message", float_range=(0.0, 3600.0), **ro))
+        d("exit_on_done", True, descriptor("exit when the bag has been played (not with loop)", **ro))
+        names = [f.name for f in dataclasses.fields(BagPlayerConfig)]
+        self.config = BagPlayerConfig(**{n: self.get_parameter(n).value for n in names})
+        self.messages, meta = load_bag(self.config.bag, self.config.topics)
+        self.pubs = {topic: self.create_publisher(message_class(typ), topic, qos_from_recorded(qos))
+                     for topic, (typ, qos) in meta.items()}
+        self.pub_clock = None
+        if self.config.clock_hz > 0:
+            self.pub_clock = self.pubs.get(CLOCK) or self.create_publisher(message_class(CLOCK_TYPE), CLOCK, interface_qos())
+        first = self.messages[0][1] if self.messages else 0
+        self.t_start_ns = first + int(round(self.config.start_offset_s * 1e9))
+        self._selected = [m for m in self.messages if m[1] >= self.t_start_ns]
+        if not self._selected:
+            raise ValueError(f"start_offset_s: {self.config.start_offset_s:g} s is past the bag's end")
+        self.published: dict[str, int] = {t: 0 for t in self.pubs}
+        self.loops = 0
+        self._i = 0
+        self._wall0: Optional[float] = None
+        self._next_clock = 0.0
+        self._waiting_since = time.monotonic()
+        self._done_at: Optional[float] = None
+        self.finished = False
+        span = (self._selected[-1][1] - self.t_start_ns) * 1e-9
+        self.get_logger().info(f"playing {len(self._selected)} messages on {len(self.pubs)} topic(s) from "
+                               f"{self.config.bag} ({span:.2f} s recorded, rate {self.config.rate:g})")
+
+    def _ready(self) -> bool:
+        n = self.config.wait_for_subscribers
+        if all(p.get_subscription_count() >= n for p in self.pubs.values()):
+            return True
+        if time.monotonic() - self._waiting_since > self.config.wait_timeout_s:
+            self.get_logger().warning(f"starting after {self.config.wait_timeout_s:g} s without {n} subscriber(s) on "
+                                      "every topic")
+            return True
+        return False
+
+    def playback_ns(self, now: float) -> int:
+        """The bag time being played at monotonic wall time ``now``."""
+        return self.t_start_ns + int((now - (self._wall0 or now)) * self.config.rate * 1e9)
+
+    def step(self) -> float:
+        """Publish what is due; returns the wall seconds until the next thing is due."""
+        now = time.monotonic()
+        if self.finished:
+            return 0.1
+        if self._wall0 is None:
+            if not self._ready():
+                return 0.02
+            self._wall0 = now
+        if self._done_at is not None:
+            if now - self._done_at >= self.config.linger_s:
+                self.finished = True
+            return 0.05
+        while self._i < len(self._selected):
+            topic, t, raw = self._selected[self._i]
+            due = self._wall0 + (t - self.t_start_ns) * 1e-9 / self.config.rate
+            if due > now:
+                break
+            self.pubs[topic].publish(raw)
+            self.published[topic] += 1
+            self._i += 1
+        if self.pub_clock is not None and now >= self._next_clock:
+            self.pub_clock.publish(ma.clock_msg(self.playback_ns(now)))
+            self._next_clock = now + 1.0 / self.config.clock_hz
+        if self._i >= len(self._selected):
+            if self.config.loop:
+                self.loops += 1
+                self._i = 0
+                self._wall0 = now
+                return 0.0
+            self._done_at = now
+            self.get_logger().info(f"played {sum(self.published.values())} messages: "
+                                   + ", ".join(f"{k}={v}" for k, v in self.published.items()))
+            return 0.05
+        due = self._wall0 + (self._selected[self._i][1] - self.t_start_ns) * 1e-9 / self.config.rate
+        wait = due - time.monotonic()
+        if self.pub_clock is not None:
+            wait = min(wait, self._next_clock - time.monotonic())
+        return max(wait, 0.0)
+
+    def done(self) -> bool:
+        return self.finished and self.config.exit_on_done
+
+
+def _spin_player(node: BagPlayerNode, executor: Any) -> None:
+    while rclpy.ok() and not node.done():
+        wait = node.step()
+        executor.spin_once(timeout_sec=min(max(wait, 0.0), 0.05))
+
+
+def main(args: Optional[list[str]] = None) -> int:
+    """Console script ``bag_player`` (``ros2 run plannetx_ros bag_player --ros-args -p bag:=PATH``):
+    plays the bag, exits 0 at its end (2 with one line for an invalid configuration or bag)."""
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    rclpy.init(args=args)
+    node: Optional[BagPlayerNode] = None
+    rc = 0
+    try:
+        node = BagPlayerNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        _spin_player(node, executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:
+        rclpy.logging.get_logger(BAG_PLAYER_NODE).fatal(f"invalid configuration: {exc}")
+        rc = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return rc
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
