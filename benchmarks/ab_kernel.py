@@ -1,4 +1,4 @@
-"""A/B of the PlanNetX C kernel: the ``_C_SOURCE`` of a git revision vs the working tree, side by
+"""A/B of the PlanNetX C kernel: the kernel (``rollout.c``) of a git revision vs the working tree, side by
 side in one process (alternating rounds), on the shipped ``plannetx`` weights.
 
 Usage: .venv/bin/python benchmarks/ab_kernel.py REV [INSTANCES]
@@ -20,10 +20,24 @@ sys.path.insert(0, str(ROOT))
 
 from plannetx_ros.commands._calib import describe, machine_speed  # noqa: E402
 from plannetx_ros.core.config import OcpConfig  # noqa: E402
-from plannetx_ros.core.learning import compress  # noqa: E402
+from plannetx_ros.core.learning import fast  # noqa: E402
 from plannetx_ros.core.learning.checkpoint import load_checkpoint  # noqa: E402
 from plannetx_ros.core.planners.learned import LearnedPlanner, shipped_checkpoint  # noqa: E402
 from plannetx_ros.core.sampling import sample_problem  # noqa: E402
+
+
+def _kernel_at(rev: str) -> str:
+    """The kernel source of revision ``rev``: ``rollout.c``, or the ``_C_SOURCE`` string of the older
+    ``compress.py`` that held it."""
+    show = lambda path: subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{path}"],  # noqa: E731
+                                       capture_output=True, text=True)
+    c = show("plannetx_ros/core/learning/rollout.c")
+    if c.returncode == 0:
+        return c.stdout
+    old_py = show("plannetx_ros/core/learning/compress.py")
+    if old_py.returncode != 0:
+        raise SystemExit(f"no roll-out kernel in revision {rev}")
+    return re.search(r'_C_SOURCE = r"""(.*?)"""', old_py.stdout, re.S).group(1)
 
 
 def main() -> int:
@@ -31,15 +45,13 @@ def main() -> int:
         print(__doc__)
         return 2
     rev, n = sys.argv[1], int(sys.argv[2]) if len(sys.argv) > 2 else 300
-    old_py = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:plannetx_ros/core/learning/compress.py"],
-                            capture_output=True, text=True, check=True).stdout
-    old_src = re.search(r'_C_SOURCE = r"""(.*?)"""', old_py, re.S).group(1)
+    old_src = _kernel_at(rev)
     cfg = OcpConfig()
     model, _ = load_checkpoint(shipped_checkpoint("plannetx"), cfg)
     fasts = {}
-    for name, src in ((rev, old_src), ("working tree", compress._C_SOURCE)):
-        compress._C_SOURCE, compress._C_LIB = src, None
-        fasts[name] = compress.fast_model(model, np.float32, native=True)
+    for name, src in ((rev, old_src), ("working tree", fast.kernel_source())):
+        fast._C_LIB = fast._native(source=src) or False   # the kernel the next fast_model uses
+        fasts[name] = fast.fast_model(model, np.float32, native=True)
         if not fasts[name].native:
             raise SystemExit("no C compiler: nothing to compare")
     rng = np.random.default_rng(0)

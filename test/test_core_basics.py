@@ -125,13 +125,14 @@ def test_core_sources_have_no_ros_imports():
 
 def test_native_solver_keeps_ieee_subnormals():
     """Loading our C code must not switch the process to flush-to-zero (as -ffast-math builds do)."""
-    from plannetx_ros.core.planners import _native
     from plannetx_ros.core.planners import available_planners, make_planner
     from plannetx_ros.core.sampling import sample_problem
 
-    _native.load()
+    problem, _ = sample_problem(np.random.default_rng(0), OcpConfig())
+    mpc = make_planner("mpc")
+    assert mpc.engine == "ipm"   # the C solver is loaded
+    mpc.plan(problem)
     if "plannetx" in available_planners():   # its fused C roll-out kernel is compiled on first plan
-        problem, _ = sample_problem(np.random.default_rng(0), OcpConfig())
         make_planner("plannetx").plan(problem)
     tiny = np.float64(2.2250738585072014e-308)   # smallest normal
     assert tiny / 4 > 0.0

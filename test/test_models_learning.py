@@ -8,7 +8,7 @@ import torch
 from plannetx_ros.core.config import OcpConfig
 from plannetx_ros.core.dynamics import discrete_matrices, rollout
 from plannetx_ros.core.learning import dataset as ds
-from plannetx_ros.core.learning.compress import fast_model
+from plannetx_ros.core.learning.fast import fast_model
 from plannetx_ros.core.learning.models import BC, PlanNetX, PlanNetXEnc, predict, torch_rollout
 from plannetx_ros.core.learning.train import TrainConfig, build_for, loss_fn
 

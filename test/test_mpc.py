@@ -237,17 +237,21 @@ def test_branching_rules_reach_the_same_optimum(mpc, branching):
         assert abs(a.status.objective - b.status.objective) <= 1e-7 * max(1.0, abs(a.status.objective))
 
 
-def test_without_a_compiler_the_mpc_falls_back_to_casadi(monkeypatch, tmp_path):
-    from plannetx_ros.core.planners import _native
+def test_without_a_compiler_the_mpc_falls_back_to_casadi(tmp_path):
+    """A fresh process with an empty cache ($PLANNETX_CACHE_DIR) and no compiler ($CC names none)."""
+    import os
+    import subprocess
+    import sys
 
-    monkeypatch.setenv("PLANNETX_CACHE_DIR", str(tmp_path))   # nothing cached there
-    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
-    monkeypatch.setattr(_native, "_LIB", None)
-    monkeypatch.setattr(_native.shutil, "which", lambda name: None)
-    p = make_planner("mpc", CFG, warm_start=False)
-    assert p.engine == "casadi"
-    plan = p.plan(PlanningProblem(x0=np.array([0.0, 20.0, 0.0, 0.0]), lead=None, speed_limit=(25.0, 25.0, math.inf)))
-    assert plan.status.success and np.all(np.isfinite(plan.states))
+    code = ("import math, numpy as np; from plannetx_ros.core.planners import make_planner; "
+            "from plannetx_ros.core.types import PlanningProblem; p = make_planner('mpc', warm_start=False); "
+            "plan = p.plan(PlanningProblem(x0=np.array([0.0, 20.0, 0.0, 0.0]), lead=None, "
+            "speed_limit=(25.0, 25.0, math.inf))); "
+            "print(p.engine, plan.status.success, bool(np.all(np.isfinite(plan.states))))")
+    env = dict(os.environ, PLANNETX_CACHE_DIR=str(tmp_path), CC=str(tmp_path / "no-such-compiler"))
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["casadi", "True", "True"], r.stdout + r.stderr
 
 
 def _enumerated_optimum(planner, p: PlanningProblem):

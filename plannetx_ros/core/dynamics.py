@@ -71,7 +71,7 @@ def project_control(u: float, x: np.ndarray, t_d: float, lo: np.ndarray, hi: np.
     triple integrator a one-step speed bound is extremely high-gain (B_d[1] = t_d^3 / 6) and was
     measured to make plans much worse (test trajectory MSE 0.0147 -> 0.069), while a and j help
     slightly (0.0147 -> 0.0146). The learned planners use this to keep their plans inside the OCP's
-    hard a, j boxes (torch and C renderings in ``learning.models`` and ``learning.compress``).
+    hard a, j boxes (torch and C renderings in ``learning.models`` and ``learning.fast``).
     """
     a_d, b_d = discrete_matrices(t_d)
     free = a_d @ np.asarray(x, dtype=np.float64)

@@ -83,7 +83,7 @@ class PlanNetX(_Base):
     ``lookahead`` (default empty = the paper's stage-wise input): stage offsets m > 0 whose lead
     parameters [s_lead_{k+m} - s_k, v_lead_{k+m}] (index clamped to N) are appended to the stage
     features, so the policy can see a cut-in coming. They cost nothing per step at inference:
-    they are parameter-only except for the -s_k shift (see ``compress.FastPlanNetX``).
+    they are parameter-only except for the -s_k shift (see ``fast.FastPlanNetX``).
     ``project``: clamp each control so the next state stays in the OCP's a and j boxes
     (:func:`plannetx_ros.core.dynamics.project_control`; the jerk box then always holds, as in the
     MPC, where it is hard). Off in checkpoints from before the option.

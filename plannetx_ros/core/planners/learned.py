@@ -2,7 +2,7 @@
 
 Each loads a self-describing checkpoint (default: the one shipped in ``plannetx_ros/models/``;
 another by ``checkpoint=PATH``), refuses one made for another OcpConfig, and plans with the fused
-roll-out of :mod:`plannetx_ros.core.learning.compress` (no autograd: parameter-only inputs in one
+roll-out of :mod:`plannetx_ros.core.learning.fast` (no autograd: parameter-only inputs in one
 matmul per plan, the 30-step loop in a compiled C kernel, or numpy with ``engine="numpy"``;
 ``engine="torch"`` runs the torch model under ``torch.inference_mode``, for reference).
 
@@ -69,7 +69,7 @@ class LearnedPlanner:
         import torch  # only learned backends import torch
 
         from ..learning.checkpoint import load_checkpoint
-        from ..learning.compress import fast_model
+        from ..learning.fast import fast_model
         from ..learning.dataset import problem_params
 
         path = Path(checkpoint) if checkpoint is not None else shipped_checkpoint(backend)

@@ -1,16 +1,18 @@
-"""Inference export: the trained torch models as fused numpy roll-outs (no autograd, no per-call
-allocation of modules), plus optional l1-structured pruning of hidden units.
+"""Fast inference of the trained models: fused numpy roll-outs and a C kernel (``rollout.c``), no
+autograd and no per-call allocation of modules.
 
 Why: a torch forward pays ~5-10 us of dispatch per op; a 30-step roll-out of a 3-layer MLP is
 ~300 ops, i.e. milliseconds. Here every parameter-only part of the first layer (lead prediction,
 speed limit, time, look-ahead, the encoder's z_k) is computed for all stages in ONE matmul per
 plan; a step then costs one (5 x H) product for the state-dependent inputs, the hidden layers and
 the exact dynamics x_{k+1} = A_d x_k + B_d u_k (A_d, B_d from ``core.dynamics``, stored as floats).
+Optional l1-structured pruning (``keep=``) is :mod:`.prune`.
 
 Shapes: x0 (4,), P (N+1, 6) as in ``dataset.problem_params``; plans are X (N+1, 4), U (N,) float64.
 """
 from __future__ import annotations
 
+import importlib.resources
 import logging
 from typing import Optional
 
@@ -20,29 +22,9 @@ import torch
 from ..dynamics import discrete_matrices, project_control
 from .models import BC, PlanNetX, PlanNetXEnc
 from .normalize import D_CHANGE_MAX, D_CHANGE_MIN
+from .prune import linear_layers, prune_hidden
 
 log = logging.getLogger(__name__)
-
-
-def _linears(seq: torch.nn.Sequential) -> list[tuple[np.ndarray, np.ndarray]]:
-    return [(m.weight.detach().double().numpy().copy(), m.bias.detach().double().numpy().copy())
-            for m in seq if isinstance(m, torch.nn.Linear)]
-
-
-def prune_hidden(layers: list[tuple[np.ndarray, np.ndarray]], keep: float) -> list[tuple[np.ndarray, np.ndarray]]:
-    """l1-structured pruning: keep the fraction ``keep`` of each hidden layer's units with the largest
-    l1 norm of outgoing weights (removing a unit deletes a row of W_i and a column of W_{i+1})."""
-    if not 0 < keep <= 1:
-        raise ValueError(f"keep must be in (0, 1], got {keep}")
-    out = [(w.copy(), b.copy()) for w, b in layers]
-    for i in range(len(out) - 1):
-        w_next = out[i + 1][0]
-        score = np.abs(w_next).sum(axis=0)
-        n_keep = max(1, int(round(keep * score.size)))
-        idx = np.sort(np.argsort(-score)[:n_keep])
-        out[i] = (out[i][0][idx], out[i][1][idx])
-        out[i + 1] = (w_next[:, idx], out[i + 1][1])
-    return out
 
 
 class NumpyEncoder:
@@ -95,236 +77,47 @@ class NumpyEncoder:
         return x
 
 
-_C_SOURCE = r"""
-/* Fused PlanNetX roll-out: n steps of h = relu(pre_k + Wx^T f(x_k)); hidden ReLU layers; u = w.h + b;
-   x_{k+1} = A x_k + B u. Weights float32, states float64. Built by compress._native().
-   Hidden layers are evaluated column by column (hw holds each W transposed, W^T[j][i] = W[i][j]):
-   g += h_j W[:, j] over the nonzero h_j only (ReLU zeros skipped without a branch per column),
-   with the outputs in blocks of CH floats kept in vector registers: no horizontal sums and no
-   dependency chain through one accumulator (measured: 3.8 us per 256x256 layer vs 10 us for the
-   row-by-row dot products, half the inputs zero, this machine). */
-#include <math.h>
-#include <string.h>
-#define HMAX 1024
-#define CH 64
-typedef float v8 __attribute__((vector_size(32)));                 /* GCC/Clang vector extension */
-typedef float v8u __attribute__((vector_size(32), aligned(4), may_alias));  /* unaligned view of floats */
-#if defined(__AVX512F__) && defined(__AVX512VL__)
-#include <immintrin.h>
-#endif
-/* Indices of the nonzero entries of h (a ReLU output: exactly +0.f or positive), into nz (room for
-   H + 8); 8 at a time by a mask compress where the CPU has AVX-512VL (the scalar loop's compare and
-   conditional increment per entry took ~17 % of the roll-out, perf annotate). */
-static int nonzeros(int H, const float *h, int *nz) {
-    int m = 0, j = 0;
-#if defined(__AVX512F__) && defined(__AVX512VL__)
-    __m256i idx = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-    const __m256i eight = _mm256_set1_epi32(8), ones = _mm256_set1_epi32(-1);
-    for (; j + 8 <= H; j += 8) {
-        const __mmask8 k = _mm256_test_epi32_mask(_mm256_loadu_si256((const __m256i *)(h + j)), ones);
-        _mm256_storeu_si256((__m256i *)(nz + m), _mm256_maskz_compress_epi32(k, idx));
-        m += __builtin_popcount(k);
-        idx = _mm256_add_epi32(idx, eight);
-    }
-#endif
-    for (; j < H; ++j) { nz[m] = j; m += h[j] != 0.f; }
-    return m;
-}
-static void hidden_layer(int H, const float *Wt, const float *b, const float *h, float *g) {
-    int nz[HMAX + 8];
-    const int m = nonzeros(H, h, nz);
-    int i0 = 0;
-    for (; i0 + CH <= H; i0 += CH) {
-        /* 64 outputs in 8 vector accumulators (registers) over the nonzero inputs */
-        v8 a0 = *(const v8u *)(b + i0), a1 = *(const v8u *)(b + i0 + 8), a2 = *(const v8u *)(b + i0 + 16),
-           a3 = *(const v8u *)(b + i0 + 24), a4 = *(const v8u *)(b + i0 + 32), a5 = *(const v8u *)(b + i0 + 40),
-           a6 = *(const v8u *)(b + i0 + 48), a7 = *(const v8u *)(b + i0 + 56);
-        for (int q = 0; q < m; ++q) {
-            const int j = nz[q];
-            const float hj = h[j];
-            const v8 hv = {hj, hj, hj, hj, hj, hj, hj, hj};
-            const float *w = Wt + (long)j * H + i0;
-            a0 += hv * *(const v8u *)(w);      a1 += hv * *(const v8u *)(w + 8);
-            a2 += hv * *(const v8u *)(w + 16); a3 += hv * *(const v8u *)(w + 24);
-            a4 += hv * *(const v8u *)(w + 32); a5 += hv * *(const v8u *)(w + 40);
-            a6 += hv * *(const v8u *)(w + 48); a7 += hv * *(const v8u *)(w + 56);
-        }
-        const v8 acc[8] = {a0, a1, a2, a3, a4, a5, a6, a7};
-        for (int t = 0; t < 8; ++t)
-            for (int e = 0; e < 8; ++e) { float v = acc[t][e]; g[i0 + 8 * t + e] = v > 0.f ? v : 0.f; }
-    }
-    for (int i = i0; i < H; ++i) {  /* widths that are not a multiple of CH */
-        float acc = b[i];
-        for (int q = 0; q < m; ++q) acc += h[nz[q]] * Wt[(long)nz[q] * H + i];
-        g[i] = acc > 0.f ? acc : 0.f;
-    }
-}
-void plx_rollout(int n, int H, int nh, const float *pre, const float *wx, const float *hw, const float *hb,
-                 const float *wo, double bo, double u_scale, const double *A, const double *B, double sc,
-                 double dmin, double dmax, const double *box, double *X, double *U) {
-    float h[HMAX], g[HMAX];
-    double x[4] = {X[0], X[1], X[2], X[3]};
-    for (int k = 0; k < n; ++k) {
-        double d = sc - x[0];
-        d = d < dmin ? dmin : (d > dmax ? dmax : d);
-        const float f[5] = {(float)x[0], (float)x[1], (float)x[2], (float)x[3], (float)d};
-        const float *p = pre + (long)k * H;
-        for (int i = 0; i < H; ++i) {
-            float v = p[i] + f[0] * wx[i] + f[1] * wx[H + i] + f[2] * wx[2 * H + i] + f[3] * wx[3 * H + i]
-                      + f[4] * wx[4 * H + i];
-            h[i] = v > 0.f ? v : 0.f;
-        }
-        for (int l = 0; l < nh; ++l) {
-            hidden_layer(H, hw + (long)l * H * H, hb + (long)l * H, h, g);
-            memcpy(h, g, sizeof(float) * H);
-        }
-        float acc = 0.f;
-        for (int j = 0; j < H; ++j) acc += wo[j] * h[j];
-        double u = ((double)acc + bo) * u_scale;
-        double y[4];
-        for (int r = 0; r < 4; ++r)
-            y[r] = A[4 * r] * x[0] + A[4 * r + 1] * x[1] + A[4 * r + 2] * x[2] + A[4 * r + 3] * x[3];
-        if (box)  /* dynamics.project_control: next a, j into [lo, hi] = box[0..1], box[2..3]; j last */
-            for (int r = 2; r < 4; ++r) {
-                const double low = (box[r - 2] - y[r]) / B[r], high = (box[r] - y[r]) / B[r];
-                u = u < low ? low : (u > high ? high : u);
-            }
-        for (int r = 0; r < 4; ++r) y[r] += B[r] * u;
-        memcpy(x, y, sizeof x);
-        U[k] = u;
-        memcpy(X + 4 * (k + 1), x, sizeof x);
-    }
-}
-/* The whole plan in one call (PlanNetX without encoder): first-layer pre-activations of the
-   parameter-only stage inputs [s_lead, v_lead, a_lead, v1, v2, t_k, (s_lead, v_lead) at the
-   look-ahead stages look[k * nl + m]] from P (rows of 6 doubles), then the roll-out. pre: n * H floats. */
-void plx_plan(int n, int H, int nh, int nl, const double *P, const int *look, const double *t, const float *wp,
-              const float *c1, const float *wx, const float *hw, const float *hb, const float *wo, double bo,
-              double u_scale, const double *A, const double *B, double sc, double dmin, double dmax,
-              const double *box, double *X, double *U, float *pre) {
-    float f[6 + 2 * 64];
-    const int nf = 6 + 2 * nl;
-    for (int k = 0; k < n; ++k) {
-        const double *p = P + 6 * k;
-        f[0] = (float)p[0]; f[1] = (float)p[1]; f[2] = (float)p[2]; f[3] = (float)p[3]; f[4] = (float)p[4];
-        f[5] = (float)t[k];
-        for (int m = 0; m < nl; ++m) {
-            const double *q = P + 6 * look[k * nl + m];
-            f[6 + 2 * m] = (float)q[0];
-            f[7 + 2 * m] = (float)q[1];
-        }
-        float *o = pre + (long)k * H;
-        int i0 = 0;
-        for (; i0 + CH <= H; i0 += CH) {  /* 64 outputs in registers over all features (as hidden_layer) */
-            v8 a[8];
-            for (int t = 0; t < 8; ++t) a[t] = *(const v8u *)(c1 + i0 + 8 * t);
-            for (int c = 0; c < nf; ++c) {
-                const float fc = f[c];
-                const v8 fv = {fc, fc, fc, fc, fc, fc, fc, fc};
-                const float *w = wp + (long)c * H + i0;
-                for (int t = 0; t < 8; ++t) a[t] += fv * *(const v8u *)(w + 8 * t);
-            }
-            for (int t = 0; t < 8; ++t) *(v8u *)(o + i0 + 8 * t) = a[t];
-        }
-        for (int i = i0; i < H; ++i) {
-            float acc = c1[i];
-            for (int c = 0; c < nf; ++c) acc += f[c] * wp[(long)c * H + i];
-            o[i] = acc;
-        }
-    }
-    plx_rollout(n, H, nh, pre, wx, hw, hb, wo, bo, u_scale, A, B, sc, dmin, dmax, box, X, U);
-}
-/* plx_plan with everything but the stage count, P and s_change prepared once in a struct: a
-   ctypes call converts each argument in Python, and 24 of them were a visible part of the
-   policy time (first control only). Field order = compress._PlanCtx. */
-typedef struct {
-    int H, nh, nl;
-    const int *look; const double *t; const float *wp, *c1, *wx, *hw, *hb, *wo;
-    double bo, u_scale; const double *A, *B; double dmin, dmax; const double *box;
-    double *X, *U; float *pre;
-} plx_ctx;
-void plx_plan_ctx(const plx_ctx *c, int n, const double *P, double sc) {
-    plx_plan(n, c->H, c->nh, c->nl, P, c->look, c->t, c->wp, c->c1, c->wx, c->hw, c->hb, c->wo, c->bo,
-             c->u_scale, c->A, c->B, sc, c->dmin, c->dmax, c->box, c->X, c->U, c->pre);
-}
-/* What the learned planner's status reports about a plan X (n+1 rows of 4), U (n) for parameters P
-   (rows of 6), in one pass (the numpy version costs ~0.1 ms per plan here). c = [a_brake, t_brake,
-   d_min, v_min, a_min, j_min, v_max, a_max, j_max, has_lead]; out = [finite, max safety-distance
-   slack, max box violation, max speed-limit violation] over stages 1..n (the maxima may be < 0). */
-void plx_check(int n, const double *X, const double *U, const double *P, const double *c, double *out) {
-    int finite = 1;
-    double slack = -1e300, box = -1e300, limit = -1e300;
-    for (int k = 0; k < n; ++k) finite &= isfinite(U[k]) != 0;
-    for (int k = 1; k <= n; ++k) {
-        const double s = X[4 * k], v = X[4 * k + 1], a = X[4 * k + 2], j = X[4 * k + 3];
-        const double *p = P + 6 * k;
-        finite &= isfinite(s) && isfinite(v) && isfinite(a) && isfinite(j);
-        if (c[9] != 0.0) {
-            double need = (v * v - p[1] * p[1]) / (2.0 * c[0]) + v * c[1];
-            need = need > c[2] ? need : c[2];
-            const double d = need - (p[0] - s);
-            slack = d > slack ? d : slack;
-        }
-        const double e[6] = {v - c[6], a - c[7], j - c[8], c[3] - v, c[4] - a, c[5] - j};
-        for (int i = 0; i < 6; ++i) box = e[i] > box ? e[i] : box;
-        const double lim = v - (s < p[5] ? p[3] : p[4]);
-        limit = lim > limit ? lim : limit;
-    }
-    out[0] = finite; out[1] = slack; out[2] = box; out[3] = limit;
-}
-"""
-# no -ffast-math: it links crtfastmath.o, which sets flush-to-zero for the whole process
-_C_FLAGS = ["-O3", "-march=native", "-fno-math-errno", "-ffp-contract=fast", "-fassociative-math", "-fno-signed-zeros",
-            "-fno-trapping-math", "-fPIC", "-shared", "-std=c99"]
+_C_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-ffp-contract=fast", "-fassociative-math", "-fno-signed-zeros",
+            "-fno-trapping-math", "-fPIC", "-shared", "-std=c99")   # no -ffast-math: it links crtfastmath.o,
+# which sets flush-to-zero for the whole process
 _C_LIB = None
 
 
-def _native():
-    """The compiled roll-out kernel (built once into the project's cache dir), or None without a compiler."""
+def kernel_source() -> str:
+    """The C source of the roll-out kernel (``rollout.c``, installed as package data)."""
+    return importlib.resources.files(__package__).joinpath("rollout.c").read_text(encoding="utf-8")
+
+
+def _native(source: Optional[str] = None):
+    """The compiled roll-out kernel (built once into the cache by ``core.native``), or None without a
+    compiler. ``source``: another kernel source to build and load instead (A/B benchmarks); it is not
+    kept as the process's kernel."""
     global _C_LIB
-    if _C_LIB is not None:
+    if source is None and _C_LIB is not None:
         return _C_LIB or None
     import ctypes
-    import hashlib
-    import os
-    import shutil
-    import subprocess
-    import tempfile
 
-    from ..planners._native import _cpu_tag, cache_dir
+    from ..native import NativeBuildError, load_library
 
-    key = hashlib.sha256((_C_SOURCE + " ".join(_C_FLAGS) + _cpu_tag()).encode()).hexdigest()[:16]
-    target = cache_dir() / f"plx_rollout_{key}.so"
     try:
-        if not target.exists():
-            cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
-            if not cc:
-                raise OSError("no C compiler")
-            target.parent.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=target.parent) as tmpd:
-                src = os.path.join(tmpd, "rollout.c")
-                with open(src, "w", encoding="utf-8") as fh:
-                    fh.write(_C_SOURCE)
-                out = os.path.join(tmpd, "rollout.so")
-                proc = subprocess.run([cc, *_C_FLAGS, "-o", out, src], capture_output=True, text=True)
-                if proc.returncode != 0:
-                    raise OSError(proc.stderr[:500])
-                os.replace(out, target)
-        lib = ctypes.CDLL(str(target))
-        vp, i, d = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
-        lib.plx_rollout.restype = None
-        lib.plx_rollout.argtypes = [i, i, i, vp, vp, vp, vp, vp, d, d, vp, vp, d, d, d, vp, vp, vp]
-        lib.plx_check.restype = None
-        lib.plx_check.argtypes = [i, vp, vp, vp, vp, vp]
-        lib.plx_plan.restype = None
-        lib.plx_plan.argtypes = [i, i, i, i, vp, vp, vp, vp, vp, vp, vp, vp, vp, d, d, vp, vp, d, d, d, vp, vp, vp, vp]
-        lib.plx_plan_ctx.restype = None
-        lib.plx_plan_ctx.argtypes = [vp, i, vp, d]
-        _C_LIB = lib
-    except OSError as exc:
+        lib = load_library("plx_rollout", kernel_source() if source is None else source, _C_FLAGS)
+    except NativeBuildError as exc:
         log.warning("fused C roll-out unavailable (%s); using the numpy roll-out", exc)
-        _C_LIB = False
-    return _C_LIB or None
+        if source is None:
+            _C_LIB = False
+        return None
+    vp, i, d = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
+    lib.plx_rollout.restype = None
+    lib.plx_rollout.argtypes = [i, i, i, vp, vp, vp, vp, vp, d, d, vp, vp, d, d, d, vp, vp, vp]
+    lib.plx_check.restype = None
+    lib.plx_check.argtypes = [i, vp, vp, vp, vp, vp]
+    lib.plx_plan.restype = None
+    lib.plx_plan.argtypes = [i, i, i, i, vp, vp, vp, vp, vp, vp, vp, vp, vp, d, d, vp, vp, d, d, d, vp, vp, vp, vp]
+    lib.plx_plan_ctx.restype = None
+    lib.plx_plan_ctx.argtypes = [vp, i, vp, d]
+    if source is None:
+        _C_LIB = lib
+    return lib
 
 
 def _plan_ctx_type():
@@ -344,7 +137,7 @@ class FastPlanNetX:
     """Fused roll-out of a trained PlanNetX / PlanNetXEnc (the encoder runs once per plan, in numpy).
 
     ``dtype`` float32 (default: half the memory traffic) or float64 for the numpy path; ``native``
-    (float32 only): run the per-step loop in the compiled C kernel (``_C_SOURCE``), falling back to
+    (float32 only): run the per-step loop in the compiled C kernel (``rollout.c``), falling back to
     numpy when no compiler is available. Results match the torch model to float rounding (tested).
     The native path keeps its output buffers in the object: use one instance per thread (as the
     planner node does: one backend object, plans from one callback group).
@@ -357,7 +150,7 @@ class FastPlanNetX:
         self.n = model.horizon
         self.t_d = model.t_d
         self.dtype = dtype
-        layers = _linears(model.policy)
+        layers = linear_layers(model.policy)
         if keep < 1.0:
             layers = prune_hidden(layers, keep)
         (w1, b1), hidden, (wo, bo) = layers[0], layers[1:-1], layers[-1]
@@ -530,7 +323,7 @@ class FastBC:
         self.model = model.eval()
         self.n = model.horizon
         self.dtype = dtype
-        self.layers = [(np.ascontiguousarray(w.astype(dtype)), b.astype(dtype)) for w, b in _linears(model.net)]
+        self.layers = [(np.ascontiguousarray(w.astype(dtype)), b.astype(dtype)) for w, b in linear_layers(model.net)]
         self.u_scale = model.u_scale
         sc, off = model.feat_scale.double().numpy(), model.feat_offset.double().numpy()
         self.ego = (sc[0:3], off[0:3])
