@@ -99,6 +99,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if top.command is None:
         parser.print_help()
         return 0
+    from .core.threads import limit_blas_threads
+
+    limit_blas_threads(1)
     module_name, help_text = COMMANDS[top.command]
     module = importlib.import_module(module_name)
     sub = argparse.ArgumentParser(prog=f"plannetx-ros {top.command}", description=help_text)

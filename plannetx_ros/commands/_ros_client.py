@@ -23,7 +23,8 @@ class RosClient:
     """A node in its own Context on ``domain_id``; ``spin_until(cond, timeout)`` spins until cond() is true."""
 
     def __init__(self, domain_id: int, name: str = "plannetx_client") -> None:
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        # rclpy reads the discovery range from the environment at init; a user's setting wins
+        os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=int(domain_id), signal_handler_options=SignalHandlerOptions.NO)
         self.node = Node(f"{name}_{os.getpid()}", context=self.ctx, start_parameter_services=False)

@@ -69,6 +69,9 @@ def run_main(make_node: Callable[..., Node], args: Optional[Sequence[str]] = Non
     is logged as one line and exits with 2."""
     from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 
+    from plannetx_ros.core.threads import limit_blas_threads
+
+    limit_blas_threads(1)
     rclpy.init(args=args)
     node = None
     rc = 0
