@@ -13,7 +13,8 @@ name), with ``commonroad-io`` and turns each into one scenario:
   predecessors behind, far enough for the whole run at ``cfg.v_max`` plus one planning horizon. Where
   a lanelet has several successors, the one the recorded ego drives on (``ego_id``) or else the one
   that continues the heading best. The reference path is the lanelets' centre vertices joined;
-  beyond the mapped lanelets it continues straight for ``EXTENSION_M``.
+  beyond the mapped lanelets (where the map ends before the run could) it continues straight for
+  that same reach.
 - **Road frame.** ``s`` is the arc length along the reference path, shifted so that the ego's front
   bumper is at ``s = 0`` at t = 0. The ego's ``s`` is its front bumper (centre projected onto the
   path + half its length), a traffic car's ``s`` its rear bumper (centre projected - half its
@@ -69,9 +70,6 @@ motorway advisory speed (the paper's real scenarios are highD recordings of Germ
 
 DEFAULT_EGO_LENGTH = 4.5
 """Ego length [m] when the ego comes from a planning problem (which has no shape)."""
-
-EXTENSION_M = 2000.0
-"""Length [m] of the straight continuation of the reference path beyond the mapped lanelets."""
 
 VEHICLE_TYPES = frozenset({"CAR", "TRUCK", "BUS", "MOTORCYCLE", "BICYCLE", "TAXI", "PRIORITY_VEHICLE",
                            "UNKNOWN"})
@@ -202,15 +200,15 @@ class _Lanelets:
 class _LanePath:
     """The ego lane: ordered lanelet ids, their polygons and the reference path (arc length s)."""
 
-    def __init__(self, lanelets: _Lanelets, ids: Sequence[int]) -> None:
+    def __init__(self, lanelets: _Lanelets, ids: Sequence[int], extension: float) -> None:
         self.ids = tuple(ids)
         pieces = [lanelets.centre[lid] for lid in self.ids]
         xy = _dedupe(np.concatenate(pieces, axis=0))
         if len(xy) < 2:
             raise ValueError(f"ego lane (lanelets {list(self.ids)}) has a centre line shorter than one segment")
         h0, h1 = _polyline_headings(xy[:2])[0], _polyline_headings(xy[-2:])[0]
-        before = xy[0] - EXTENSION_M * np.array([math.cos(h0), math.sin(h0)])
-        after = xy[-1] + EXTENSION_M * np.array([math.cos(h1), math.sin(h1)])
+        before = xy[0] - extension * np.array([math.cos(h0), math.sin(h0)])
+        after = xy[-1] + extension * np.array([math.cos(h1), math.sin(h1)])
         self.xy = np.vstack([before, xy, after])
         self.cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.xy, axis=0), axis=1))])
         self.heading = _polyline_headings(self.xy)
@@ -581,7 +579,7 @@ def _scenario_from_file(path: Path, cfg: OcpConfig, ego_id: Optional[int],
     start_arc = float(shapely.line_locate_point(start_line, shapely.Point(ego_x, ego_y)))
     reach = cfg.v_max * (duration + cfg.horizon * cfg.t_d) + 50.0
     ego_xy = np.column_stack([ego_rec.x, ego_rec.y]) if ego_rec is not None else None
-    lane_path = _LanePath(lanelets, _ego_lane(lanelets, start, start_arc, reach, ego_xy))
+    lane_path = _LanePath(lanelets, _ego_lane(lanelets, start, start_arc, reach, ego_xy), extension=reach)
 
     ego_arc = float(lane_path.project(np.array([ego_x]), np.array([ego_y]))[0][0])
     origin = ego_arc + ego_front  # the ego's front bumper at t = 0 is s = 0
