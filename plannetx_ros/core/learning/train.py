@@ -47,7 +47,7 @@ class TrainConfig:
     model: backend name; width/depth: policy MLP; emb/heads/layers: encoder (plannetx_enc);
     lr: Adam learning rate, cosine-annealed to lr * lr_final_factor over ``epochs``;
     batch_size; epochs; seed; max_train/max_val: use at most that many instances (0 = all);
-    lookahead: PlanNetX look-ahead stage offsets (empty = the paper's stage-wise input); gamma: loss discount; threads: torch threads; time_budget_s: stop after this wall time (0 = none);
+    lookahead: PlanNetX look-ahead stage offsets (empty = the paper's stage-wise input); gamma: loss discount; threads: torch threads; time_budget_s: stop after this wall time (0 = none); stop_after: stop after this many epochs of the ``epochs``-long schedule (0 = all: a DAgger round that hands its model to the next collection);
     init_from: checkpoint whose weights initialise the model (fine-tuning; same class and arguments,
     except ``project``, which changes no weight; a PlanNetX checkpoint may also start a PlanNetXEnc
     of the same width, depth and look-ahead: see ``init_enc_from_policy``);
@@ -86,6 +86,7 @@ class TrainConfig:
     gamma: float = 0.98
     threads: int = 1
     time_budget_s: float = 0.0
+    stop_after: int = 0
     init_from: str = ""
     project: bool = False
     ema: float = 0.0
@@ -118,6 +119,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.project must be true or false, got {self.project!r}")
         if self.project and self.model == "bc":
             raise ValueError("TrainConfig.project applies to plannetx, plannetx_enc, plannetx_lu, not bc")
+        if isinstance(self.stop_after, bool) or not isinstance(self.stop_after, int) or self.stop_after < 0:
+            raise ValueError(f"TrainConfig.stop_after must be an int >= 0 (0 = all epochs), got {self.stop_after!r}")
         if self.time_budget_s < 0:
             raise ValueError(f"TrainConfig.time_budget_s must be >= 0, got {self.time_budget_s}")
         if isinstance(self.ema, bool) or not isinstance(self.ema, (int, float)) or not 0 <= self.ema < 1:
@@ -287,11 +290,13 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
         state = torch.load(last, map_location="cpu", weights_only=False)
         # fields added since the run began compare at their default value
         stored = {**dataclasses.asdict(TrainConfig()), **state["train_config"]}
-        same = {k: v for k, v in stored.items() if k != "time_budget_s"} == \
-            {k: v for k, v in dataclasses.asdict(tcfg).items() if k != "time_budget_s"}
+        free = ("time_budget_s", "stop_after")   # where a run stops, not what it computes
+        same = {k: v for k, v in stored.items() if k not in free} == \
+            {k: v for k, v in dataclasses.asdict(tcfg).items() if k not in free}
         if not same or state["ocp_config_hash"] != cfg.config_hash():
             raise ValueError(f"{out}: existing run has another training config or OcpConfig (only "
-                             "time_budget_s may change on resume); use a new --out folder for a different run")
+                             "time_budget_s and stop_after may change on resume); use a new --out folder for a "
+                             "different run")
         model.load_state_dict(state["model"])
         if ema_model is not None:
             ema_model.load_state_dict(state["ema"])
@@ -389,6 +394,9 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
             on_epoch(rec)
         if tcfg.time_budget_s and wall >= tcfg.time_budget_s:
             log.info("time budget %.0f s reached after epoch %d", tcfg.time_budget_s, epoch + 1)
+            break
+        if tcfg.stop_after and epoch + 1 >= tcfg.stop_after:
+            log.info("stopping after epoch %d of the %d-epoch schedule (stop_after)", epoch + 1, tcfg.epochs)
             break
     summary.update({"best_val_loss": best, "best_epoch": best_epoch, "out": str(out), "best": str(out / "best.pt")})
     if test_data is not None and (out / "best.pt").exists():
