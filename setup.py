@@ -22,6 +22,7 @@ setup(
     description="PlanNetX longitudinal planning (MPC + learned) for ROS 2 Jazzy",
     license="Apache-2.0",
     tests_require=["pytest"],
+    extras_require={"ray": ["ray==2.48.0"]},  # `benchmark --ray` (2.48.0: the newest Ray that accepts protobuf 3.20.2)
     entry_points={
         "console_scripts": [
             "plannetx-ros = plannetx_ros.cli:main",

@@ -187,3 +187,136 @@ def test_backend_pool_ready_never_blocks_and_builds_in_the_background():
         time.sleep(0.01)
     with pytest.raises(ValueError, match="failed to load: RuntimeError: no ipopt"):
         pool.ready("mpc_casadi")
+
+
+# ------------------------------------------------------------------------------------------------ robustness
+class Scripted:
+    """A 'planner' whose first control per step comes from ``fn(k, problem)``; raises where fn raises."""
+
+    name = "scripted"
+
+    def __init__(self, fn) -> None:
+        self.fn, self.config, self.k = fn, CFG, 0
+
+    def plan(self, problem):
+        self.k += 1
+        u = self.fn(self.k - 1, problem)
+        U = np.full(CFG.horizon, u)
+        return Plan(dynamics.rollout(problem.x0, U, CFG.t_d), U,
+                    PlanStatus(planner=self.name, success=True, solver_status="scripted", solve_time_s=1e-4))
+
+    def reset(self):
+        self.k = 0
+
+
+def test_a_control_that_would_reverse_stops_the_ego_at_v0():
+    sc = make_scenario("stop_and_go", 1)
+    res = run_closed_loop(sc, ConstantSnap(-30.0), CFG)   # brakes ever harder: v would go negative
+    assert res.count("v_negative") >= 1
+    assert np.all(res.ego[:, 1] >= 0.0) and len(res.statuses) == sc.n_steps(CFG.t_d)
+    k = next(e.k for e in res.events if e.kind == "v_negative")
+    assert np.array_equal(res.ego[k, 1:], [0.0, 0.0, 0.0]) and res.ego[k, 0] >= res.ego[k - 1, 0]
+    assert np.all(np.diff(res.ego[:, 0]) >= 0.0)           # never drives backwards
+    assert res.summary()["v_negative"] == res.count("v_negative")
+
+
+def test_planner_exceptions_and_non_finite_controls_brake_and_continue():
+    def fn(k, problem):
+        if k == 3:
+            raise RuntimeError("solver exploded")
+        return 0.0
+
+    sc = make_scenario("braking", 2)
+    res = run_closed_loop(sc, Scripted(fn), CFG)
+    assert res.count("planner_error") == 1 and len(res.statuses) == sc.n_steps(CFG.t_d)
+    st = res.statuses[3]
+    assert not st.success and st.fallback_used and "RuntimeError: solver exploded" in st.message
+    sim = ClosedLoopSim(sc, CFG)
+    for _ in range(3):
+        sim.step(0.0)
+    assert res.controls[3] == pytest.approx(sim.braking_control())   # that step applied the braking control
+
+    class NaNPlanner:
+        name, config = "nan", CFG
+
+        def plan(self, problem):
+            class P:
+                controls = np.full(CFG.horizon, np.nan)
+                status = None
+            return P()
+
+        def reset(self):
+            pass
+
+    res = run_closed_loop(sc, NaNPlanner(), CFG)
+    assert res.count("planner_error") == sc.n_steps(CFG.t_d) and np.all(np.isfinite(res.ego))
+    assert "non-finite" in res.statuses[0].message
+
+
+def test_cut_out_changes_the_lead_to_the_farther_car_or_none():
+    seen = set()
+    for seed in range(12):
+        sc = make_scenario("cut_out", seed)
+        lead = sc.cars[0]
+        sim = ClosedLoopSim(sc, CFG)
+        names = []
+        while not sim.done:
+            names.append(sim.observe().lead_name)
+            sim.step(0.0 if sim.observe().gap > 60 else -5.0)
+        k_out = int(math.ceil(lead.cut_out_time / CFG.t_d - 1e-9))
+        assert all(n == "lead" for n in names[:k_out]), sc.name
+        after = set(names[k_out:])
+        assert "lead" not in after and after <= {"far", ""}, (sc.name, after)
+        seen |= after
+    assert seen == {"far", ""}   # both variants occur
+
+
+def _recorded(t, s, v, lane):
+    from plannetx_ros.core.scenarios import RecordedTrack
+
+    t = np.asarray(t, float)
+    return RecordedTrack(t=t, s=np.asarray(s, float), v=np.full(t.shape, v), a=np.zeros(t.shape),
+                         in_ego_lane=np.asarray(lane, bool))
+
+
+def test_recorded_cars_presence_lane_and_collision_classes():
+    from plannetx_ros.core.scenarios import IdmParams, Scenario, TrafficCar
+
+    t = np.arange(0.0, 6.01, 0.1)
+    # the ego at 12 m/s; a car appearing at t = 1 s 80 m ahead, standing; a car entering the ego lane 16 m
+    # ahead at t = 2 s at 5 m/s (hit at t ~ 4.3 s); a recorded follower at 14 m/s (reaches the ego's rear at
+    # t = 3 s); an IDM car in the ego lane that has the standing car ahead.
+    appear = _recorded(t[10:], np.full(t[10:].shape, 80.0), 0.0, np.ones(t[10:].shape, bool))
+    cutter = _recorded(t, 30.0 + 5.0 * t, 5.0, t >= 2.0 - 1e-9)
+    follower = _recorded(t, -15.0 + 14.0 * t, 14.0, np.ones(t.shape, bool))
+    sc = Scenario("recorded_test", "test", 0, 5.0, (0.0, 12.0, 0.0, 0.0),
+                  (TrafficCar("standing", 80.0, 0.0, track=appear), TrafficCar("cutter", 30.0, 5.0, lane="adjacent",
+                                                                                track=cutter),
+                   TrafficCar("follower", -15.0, 14.0, track=follower),
+                   TrafficCar("idm", 60.0, 10.0, idm=IdmParams(v_des=15.0), obeys_speed_limit=False)),
+                  SpeedLimit(30.0, 30.0), source="test")
+    sim = ClosedLoopSim(sc, CFG)
+    leads, idm_a = [], []
+    while not sim.done:
+        obs = sim.observe()
+        leads.append(obs.lead_name)
+        idm_a.append(sim._a[3])
+        sim.step(0.0)
+    res = sim.result()
+    assert leads[0] == "idm" and "cutter" in leads          # the recorded car cuts in at 2 s and leads
+    assert leads.index("cutter") == 10
+    assert idm_a[4] == pytest.approx(sim.scenario.cars[3].idm.a_max * (1 - (10.0 / 15.0) ** 4), abs=0.3)
+    assert min(idm_a) < -1.0                                  # the IDM car brakes for the recorded standing car
+    classes = res.collisions_by_class()
+    assert classes["cut_in"] == 1 and classes["from_behind"] == 1 and classes["front"] == 0
+    first = {e.car: e.collision_class for e in res.events if e.kind == "collision"}
+    assert first["follower"] == "from_behind" and first["cutter"] == "cut_in"
+    assert np.isnan(res.lead_states).all(axis=1).sum() == 0 and res.safety_distances.shape == res.gaps.shape
+    assert res.speed_limits[0] == 30.0
+
+
+def test_front_collision_class_for_a_followed_lead():
+    res = run_closed_loop(make_scenario("braking", 1), ConstantSnap(0.0), CFG)
+    assert res.collisions_by_class() == {"front": 1, "cut_in": 0, "from_behind": 0}
+    e = next(e for e in res.events if e.kind == "collision")
+    assert e.car == "lead" and e.collision_class == "front"
