@@ -90,7 +90,7 @@ def _read(path: Path) -> tuple[Any, Any]:
 
     The XML reader is the one ``CommonRoadFileReader.open`` uses for 2018b/2020a files; importing it
     directly keeps this loader independent of the protobuf (2024 format) reader, whose generated code
-    needs protobuf 3.20.x and fails to import under the newer protobuf that other packages (ray) need.
+    imports only under protobuf 3.20.x (commonroad-io pins 3.20.2; another package may upgrade it).
     """
     from commonroad.common.reader.file_reader_xml import XMLFileReader
 
