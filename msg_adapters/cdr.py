@@ -6,7 +6,7 @@ serialized bytes costs ~6 us. Only numbers change from one plan to the next (sam
 point count and ``time_from_start`` grid), so the exact CDR of each message is built once (with
 rosbags' serializer: rclpy's ``serialize_message`` pads the buffer, see ROS2_ON_PYPI.md section 6)
 and each plan overwrites the stamp and the doubles in place. Subscribers and bags see exactly the
-message :class:`PlanMessageBuffer` would publish (tested byte for byte and after deserialization).
+message :func:`~msg_adapters.trajectory.plan_to_msgs` builds (tested byte for byte and after deserialization).
 """
 from __future__ import annotations
 
@@ -74,7 +74,7 @@ class _CdrTrajectory:
 
 class PlanCdrBuffer:
     """``fill(plan, stamp_ns) -> (plan_bytes, controls_bytes)``: the serialized ``planner/plan`` and
-    ``planner/controls`` messages for ``Publisher.publish`` (same content as ``PlanMessageBuffer.fill``)."""
+    ``planner/controls`` messages for ``Publisher.publish`` (the content of ``plan_to_msgs``)."""
 
     def __init__(self, horizon: int, t_d: float, frame_id: str = DEFAULT_FRAME) -> None:
         from rosbags.typesys import Stores, get_typestore

@@ -97,40 +97,6 @@ def check_plan_shape(plan: Plan, horizon: int) -> tuple[np.ndarray, np.ndarray]:
     return X, U
 
 
-class PlanMessageBuffer:
-    """Pre-built plan and controls messages, refilled in place (the planner node publishes the faster
-    :class:`~msg_adapters.cdr.PlanCdrBuffer` bytes instead; this is the message-object form).
-
-    Building 61 ``JointTrajectoryPoint`` objects costs ~250 us in rclpy; writing the values into
-    existing ones costs ~15 us. rclpy serializes on ``publish``, so reusing the objects after a
-    publish is safe; the messages returned by :meth:`fill` are overwritten by the next call.
-    """
-
-    def __init__(self, horizon: int, t_d: float, frame_id: str = DEFAULT_FRAME) -> None:
-        if horizon < 1 or not (math.isfinite(t_d) and t_d > 0):
-            raise ValueError(f"PlanMessageBuffer: horizon must be >= 1 and t_d > 0, got {horizon}, {t_d}")
-        self.horizon = int(horizon)
-        self._traj = _traj(JOINT, 0, frame_id, [_point(k, t_d, 0.0, 0.0, 0.0, 0.0) for k in range(horizon + 1)])
-        self._ctrl = _traj(SNAP_JOINT, 0, frame_id,
-                           [JointTrajectoryPoint(positions=[0.0], time_from_start=s_to_duration(k * t_d))
-                            for k in range(horizon)])
-
-    def fill(self, plan: Plan, stamp_ns: int) -> tuple[JointTrajectory, JointTrajectory]:
-        """The same content as :func:`plan_to_msgs` (for a plan of this horizon), without allocation."""
-        X, U = check_plan_shape(plan, self.horizon)
-        stamp = ns_to_time(stamp_ns)
-        self._traj.header.stamp = stamp
-        self._ctrl.header.stamp = stamp
-        for pt, (s, v, a, j) in zip(self._traj.points, X.tolist()):
-            pt.positions[0] = s
-            pt.velocities[0] = v
-            pt.accelerations[0] = a
-            pt.effort[0] = j
-        for pt, u in zip(self._ctrl.points, U.tolist()):
-            pt.positions[0] = u
-        return self._traj, self._ctrl
-
-
 # ------------------------------------------------------------------------------------------ decode
 def _points(msg: Any, what: str, joint: str) -> list:
     try:

@@ -184,32 +184,6 @@ def test_random_speed_limits_convert_or_raise_value_error(data):
     assert lim.v_max_1 > 0 and lim.v_max_2 > 0 and not math.isnan(lim.s_change)
 
 
-def test_plan_message_buffer_equals_plan_to_msgs_and_is_reused():
-    from plannetx_ros.core.config import OcpConfig
-    from plannetx_ros.core.planners import make_planner
-    from plannetx_ros.core.sampling import sample_problem
-    from plannetx_ros.core.types import PlanningProblem
-
-    cfg = OcpConfig()
-    mpc = make_planner("mpc", cfg)
-    buf = ma.PlanMessageBuffer(cfg.horizon, cfg.t_d)
-    rng = np.random.default_rng(5)
-    first = None
-    for k in range(3):
-        plan = mpc.plan(sample_problem(rng, cfg)[0])
-        a = ma.plan_to_msgs(plan, 1000 + k, cfg.t_d)
-        b = buf.fill(plan, 1000 + k)
-        assert a[0] == b[0] and a[1] == b[1]
-        first = first or b[0]
-        assert b[0] is first                      # the same objects, refilled
-        states, stamp = ma.msg_to_plan_states(b[0])
-        np.testing.assert_array_equal(states, plan.states)
-        assert stamp == 1000 + k
-    short = make_planner("brake", OcpConfig(horizon=10)).plan(PlanningProblem(x0=[0.0, 1.0, 0.0, 0.0]))
-    with pytest.raises(ValueError, match="plan: expected states"):
-        buf.fill(short, 0)
-
-
 def test_plan_cdr_buffer_bytes_are_the_plan_messages():
     """The planner publishes these bytes: after deserialization (rclpy and rosbags) they are exactly
     plan_to_msgs' messages, and rosbags re-serializes them to the same bytes (a valid bag payload)."""

@@ -29,32 +29,6 @@ def _finite_array(name: str, value: Any, shape: tuple[Optional[int], ...]) -> np
 
 
 @dataclasses.dataclass(frozen=True)
-class LongitudinalState:
-    """Ego state along the lane: position s [m] of the front, speed v [m/s], accel a [m/s^2], jerk j [m/s^3]."""
-
-    s: float
-    v: float
-    a: float = 0.0
-    j: float = 0.0
-
-    def __post_init__(self) -> None:
-        for name in ("s", "v", "a", "j"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(value):
-                raise ValueError(f"LongitudinalState.{name} must be a finite number, got {value!r}")
-            object.__setattr__(self, name, float(value))
-
-    def as_array(self) -> np.ndarray:
-        """[s, v, a, j] as a (4,) array."""
-        return np.array([self.s, self.v, self.a, self.j])
-
-    @classmethod
-    def from_array(cls, x: ArrayLike) -> "LongitudinalState":
-        arr = _finite_array("LongitudinalState", x, (4,))
-        return cls(*arr.tolist())
-
-
-@dataclasses.dataclass(frozen=True)
 class SpeedLimit:
     """Piecewise-constant speed limit along s: ``v_max_1`` for s < ``s_change``, ``v_max_2`` after.
 
