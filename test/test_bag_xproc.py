@@ -140,15 +140,14 @@ def test_swap_with_all_backends_preloaded_lands_within_a_step_and_is_counted(dom
         assert client.spin_until(lambda: client.node.count_publishers(PLANNER_STATUS_TOPIC) >= 1, timeout=600.0)
         player = group.start("scenario_player", {"scenario": "braking_0", "exit_on_done": True,
                                                  "wait_for_subscribers": 2, "wait_for_logger": True,
-                                                 "min_step_period_s": 0.1,  # default plan_timeout_s
+                                                 "min_step_period_s": 0.25,  # default plan_timeout_s
                                                  "wait_for_planner_s": 600.0})
         n_plans = lambda: sum(1 for s in plans if s.get("event") == "plan")  # noqa: E731
         assert client.spin_until(lambda: n_plans() >= 5, timeout=240.0), "no plans arrived"
         n_before = n_plans()
-        swap = subprocess.run(CLI + ["swap", "brake", "--domain-id", str(domain_id)], env=group.env,
-                              capture_output=True, text=True, timeout=60)
+        ok, why = client.set_planner("brake", timeout=60.0)  # what `plannetx-ros swap` sends (tested in test_nodes_xproc)
         n_after = n_plans()
-        assert swap.returncode == 0 and "planner set to brake" in swap.stdout, swap.stdout + swap.stderr
+        assert ok, why
         assert client.spin_until(lambda: player.poll() is not None, timeout=120.0)
     finally:
         rcs = group.stop(timeout=120.0, order=STOP_ORDER)  # a planner holding every backend exits slowly
