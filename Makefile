@@ -20,7 +20,7 @@ test: $(STAMP)
 	ROS_LOG_DIR=$$(mktemp -d) $(PY) -m pytest -q test
 
 demo: $(STAMP)
-	$(VENV)/bin/plannetx-ros demo-nodes --out demo_out
+	$(VENV)/bin/plannetx-ros demo-nodes --out demo_out --overwrite
 
 bench: $(STAMP)
 	$(VENV)/bin/plannetx-ros bench mpc --instances 200

@@ -60,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
     mark_output(out, "demo-nodes")
     (out / "bags").mkdir()
     runs = []
+    problems: list[str] = []
     t_start = time.monotonic()
     for sc in scenarios:
         plan = [("mpc", None)] + [("mpc", t) for t in targets]
@@ -81,8 +82,10 @@ def run(args: argparse.Namespace) -> int:
                 if swap.error or not (swap.result and swap.result[0]):
                     why = swap.error or (swap.result[1] if swap.result else "the scenario ended first")
                     print(f"  swap to {target} failed: {why}")
-            print(f"{label:45s} {time.monotonic() - t0:5.1f} s  exit {rcs}")
+            print(f"{label:45s} {time.monotonic() - t0:5.1f} s  exit {dict(rcs)}"
+                  + "".join(f"\n  problem: {p}" for p in rcs.problems))
             runs.append((sc.name, label, bag))
+            problems += [f"{label}: {p}" for p in rcs.problems]
     print(f"\n{len(runs)} runs in {time.monotonic() - t_start:.1f} s; bags in {out / 'bags'}\n")
 
     # ---- summary, read back from the bags only
@@ -112,7 +115,20 @@ def run(args: argparse.Namespace) -> int:
     print("\nrms_*: RMS difference of the driven s [m], v [m/s], a [m/s^2] to the scenario's mpc run.")
     (out / "summary.md").write_text("\n".join(lines) + "\n")
     (out / "summary.json").write_text(json.dumps(rows, indent=2, default=str))
-    ok = all(r["done"] for r in rows)
+
+    # ---- the comparison report of each scenario's runs (the mpc run is the reference)
+    from ..offline.compare import compare
+
+    (out / "compare").mkdir()
+    reports = []
+    for scen in dict.fromkeys(name for name, _, _ in runs):
+        bags = [bag for name, _, bag in runs if name == scen]
+        compare(bags, out / "compare" / scen, cfg)
+        reports.append(out / "compare" / scen / "report.md")
+    print("\ncomparison reports (report.md, report.json, plots):")
+    for r in reports:
+        print(f"  {r}")
+    ok = all(r["done"] for r in rows) and not problems
     if not ok:
-        print("some runs did not finish (see logs/)")
+        print("some runs did not finish or a node failed (see logs/):" + "".join(f"\n  {p}" for p in problems))
     return 0 if ok else 1
