@@ -11,7 +11,7 @@ import yaml
 
 from plannetx_ros.cli import main
 from plannetx_ros.core.config import OcpConfig
-from plannetx_ros.core.constraints import HARD_TOL, SLACK_TOL
+from plannetx_ros.core.constraints import HARD_TOL, SLACK_TOL, SPEED_LIMIT_TOL
 from plannetx_ros.core.learning import dataset as ds
 from plannetx_ros.core.learning.checkpoint import read_checkpoint
 from plannetx_ros.core.learning.evaluate import evaluate_model
@@ -129,9 +129,9 @@ def test_shipped_backend_safe_on_odd_inputs(backend):
         vmax = np.where(X[1:, 0] < sl.s_change, sl.v_max_1, sl.v_max_2) if sl.has_change else sl.v_max_1
         limit = max(0.0, float(np.max(X[1:, 1] - vmax)))
         assert plan.status.max_violation == pytest.approx(max(box, limit), abs=1e-9)
-        assert ("speed limit" in plan.status.message) == (limit > HARD_TOL)
+        assert ("speed limit" in plan.status.message) == (limit > SPEED_LIMIT_TOL)
         if plan.status.success:
-            assert box <= HARD_TOL and limit <= HARD_TOL and plan.status.max_slack <= SLACK_TOL
+            assert box <= HARD_TOL and limit <= SPEED_LIMIT_TOL and plan.status.max_slack <= SLACK_TOL
     for plan, states, controls in kept:  # later plans do not write into earlier ones (no shared buffers)
         np.testing.assert_array_equal(plan.states, states)
         np.testing.assert_array_equal(plan.controls, controls)

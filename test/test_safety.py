@@ -9,7 +9,7 @@ import pytest
 
 from plannetx_ros.core.canonical import canonical_problem
 from plannetx_ros.core.config import OcpConfig
-from plannetx_ros.core.constraints import HARD_TOL, ROWS, SLACK_TOL, check_plan, safety_distance
+from plannetx_ros.core.constraints import HARD_TOL, ROWS, SLACK_TOL, SPEED_LIMIT_TOL, check_plan, safety_distance
 from plannetx_ros.core.dynamics import rollout
 from plannetx_ros.core.planners import make_planner
 from plannetx_ros.core.planners.fallback import braking_plan
@@ -237,7 +237,8 @@ def test_chain_never_accepts_a_broken_plan():
         plan = chain.plan(p)
         c = check_plan(CFG, plan.states, p)
         if plan.status.success:
-            assert c.max_hard <= max(HARD_TOL, 1e-4) and c.max_slack <= SLACK_TOL, plan.status.message
+            assert c.ok(), plan.status.message
+            assert c.violation["speed_limit"] <= SPEED_LIMIT_TOL and c.max_slack <= SLACK_TOL
         assert np.all(np.isfinite(plan.states))
 
 

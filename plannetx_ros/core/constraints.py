@@ -9,8 +9,10 @@ Rows (DESIGN.md section 3), stages k = 1..N of a plan (stage 0 is the measured s
 
 :func:`check_plan` measures every row of a plan in O(N) numpy; :class:`PlanCheck` says which rows a
 plan breaks and by how much. A planner's status uses it to decide ``success``: a plan is not a
-success when it breaks a hard row by more than ``HARD_TOL`` or the safety distance by more than
-``SLACK_TOL`` (the MPC reports such a slack only where it is unavoidable, and then says so too).
+success when it breaks a box by more than ``HARD_TOL``, the speed limit by more than
+``SPEED_LIMIT_TOL`` or the safety distance by more than ``SLACK_TOL`` (the MPC reports a slack only
+where it is unavoidable, and then says so too). The simulator counts violations with the same
+tolerances.
 """
 from __future__ import annotations
 
@@ -22,11 +24,13 @@ import numpy as np
 from .config import OcpConfig
 from .types import PlanningProblem, SpeedLimit
 
-# Tolerances of a plan's check. Why these: the MPC meets its hard rows to ~1e-8 and reports a slack
-# above 1e-3 m only where it is unavoidable, so neither tolerance is one the MPC needs; a learned
-# plan within them is numerically on the boundary (1 mm/s, 1 mm/s^2, 1 mm/s^3; 1 cm of distance).
-HARD_TOL = 1e-3    # SI units of the row: a hard row broken by more than this is a violation
-SLACK_TOL = 1e-2   # m: a safety-distance slack above this is a violation
+# Tolerances of a plan's check, the same as the closed-loop simulator's (``core/sim``): a plan is a
+# success only if driving it would not be counted as a violation there. The MPC meets its hard rows
+# to ~1e-8 and reports a slack above 1e-3 m only where it is unavoidable, so no tolerance here is one
+# the MPC needs.
+HARD_TOL = 1e-3          # SI units of the row (m/s, m/s^2, m/s^3): the v, a and j boxes (v >= 0 included)
+SPEED_LIMIT_TOL = 0.05   # m/s: the speed limit
+SLACK_TOL = 0.1          # m: the safety distance
 _S_TOL = 1e-7      # m: position tolerance at the speed-limit change (s == s_change may take either limit)
 
 ROWS = ("v_min", "v_max", "a_min", "a_max", "j_min", "j_max", "speed_limit", "safety_distance")
@@ -67,22 +71,24 @@ class PlanCheck:
         """Largest violation of a hard row (boxes, speed limit) [SI units]."""
         return max(v for r, v in self.violation.items() if r != "safety_distance")
 
-    def broken(self, hard_tol: float = HARD_TOL, slack_tol: float = SLACK_TOL) -> list[tuple[str, float]]:
+    def broken(self, hard_tol: float = HARD_TOL, slack_tol: float = SLACK_TOL,
+               limit_tol: float = SPEED_LIMIT_TOL) -> list[tuple[str, float]]:
         """(row, violation) of every row broken beyond its tolerance, largest first."""
-        out = [(r, v) for r, v in self.violation.items()
-               if v > (slack_tol if r == "safety_distance" else hard_tol)]
+        tol = {"safety_distance": slack_tol, "speed_limit": limit_tol}
+        out = [(r, v) for r, v in self.violation.items() if v > tol.get(r, hard_tol)]
         return sorted(out, key=lambda rv: -rv[1])
 
-    def ok(self, hard_tol: float = HARD_TOL, slack_tol: float = SLACK_TOL) -> bool:
+    def ok(self, hard_tol: float = HARD_TOL, slack_tol: float = SLACK_TOL, limit_tol: float = SPEED_LIMIT_TOL) -> bool:
         """True when the plan is finite and breaks no row beyond its tolerance."""
-        return self.finite and not self.broken(hard_tol, slack_tol)
+        return self.finite and not self.broken(hard_tol, slack_tol, limit_tol)
 
-    def message(self, hard_tol: float = HARD_TOL, slack_tol: float = SLACK_TOL) -> str:
+    def message(self, hard_tol: float = HARD_TOL, slack_tol: float = SLACK_TOL,
+                limit_tol: float = SPEED_LIMIT_TOL) -> str:
         """One line naming the broken rows and by how much ('' when none)."""
         if not self.finite:
             return "plan is not finite"
         parts = []
-        for row, v in self.broken(hard_tol, slack_tol):
+        for row, v in self.broken(hard_tol, slack_tol, limit_tol):
             unit = {"v": "m/s", "a": "m/s^2", "j": "m/s^3"}.get(row[0], "m/s")
             if row == "safety_distance":
                 parts.append(f"safety distance broken by up to {v:.3f} m")

@@ -42,7 +42,7 @@ from typing import Any, Iterable, Mapping, Optional, Sequence
 import numpy as np
 
 from ..config import OcpConfig
-from ..constraints import safety_distance
+from ..constraints import HARD_TOL, SLACK_TOL, SPEED_LIMIT_TOL, safety_distance
 
 COLLISION_CLASSES: tuple[str, ...] = ("front", "cut_in", "from_behind")
 V_HEADWAY_MIN = 0.5  # m/s: time headway gap / v is defined only above this speed
@@ -176,8 +176,8 @@ def _front_collisions_from_gap(gap: np.ndarray) -> int:
     return int(np.sum(hit[1:] & ~hit[:-1])) + int(hit[0]) if hit.size else 0
 
 
-def run_metrics(trace: RunTrace, cfg: Optional[OcpConfig] = None, tol_speed: float = 0.05, tol_box: float = 1e-3,
-                tol_distance: float = 0.1) -> dict[str, Any]:
+def run_metrics(trace: RunTrace, cfg: Optional[OcpConfig] = None, tol_speed: float = SPEED_LIMIT_TOL,
+                tol_box: float = HARD_TOL, tol_distance: float = SLACK_TOL) -> dict[str, Any]:
     """The per-run metrics (keys ``RUN_KEYS``; see the module docstring) of one run. JSON-ready: plain
     floats/ints, None where undefined (no lead, no plan). Tolerances as in the simulator."""
     cfg = cfg or OcpConfig()

@@ -13,7 +13,8 @@ possible far outside the training distribution) gives the safe braking plan with
 ``success=False`` and ``fallback_used=True``. Every plan is checked against the OCP's rows with
 :func:`plannetx_ros.core.constraints.check_plan` (the one definition the simulator uses too): it is
 ``success=False`` whenever it breaks a hard row (v >= 0, the v/a/j boxes, the speed limit) by more
-than ``HARD_TOL`` or the safety distance by more than ``SLACK_TOL``, and the message names the rows
+than ``HARD_TOL`` (the speed limit: ``SPEED_LIMIT_TOL``) or the safety distance by more than
+``SLACK_TOL``, and the message names the rows
 and by how much; ``status.max_slack`` is the largest safety-distance violation [m],
 ``status.max_violation`` the largest hard-row violation [SI units]. The plan is still returned:
 wrap the model in ``plannetx_safe`` for a plan that never breaks them. Problems are planned in their

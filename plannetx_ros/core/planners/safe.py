@@ -4,7 +4,7 @@ The paper names a safety filter as future work; a planner that is put in a car n
 
 1. the learned plan (any learned backend: ``model=``), accepted when it passes the check of the OCP's
    rows (:func:`plannetx_ros.core.constraints.check_plan`: v >= 0, the v/a/j boxes, the speed limit,
-   the safety distance within ``SLACK_TOL``) -> ``solver_status="network"``;
+   the safety distance within the tolerances of ``core/constraints.py``) -> ``solver_status="network"``;
 2. otherwise the MPC on the same problem (globally optimal; warm-started from its own previous
    solution when that matches) -> ``solver_status="mpc_<its status>"``; its ``success`` is the MPC's
    (False where a violation is unavoidable, with the MPC's reason);

@@ -38,7 +38,7 @@ from typing import Any, Optional
 import numpy as np
 
 from ..config import OcpConfig
-from ..constraints import safety_distance
+from ..constraints import HARD_TOL, SLACK_TOL, SPEED_LIMIT_TOL, safety_distance
 from ..dynamics import discrete_matrices
 from ..planners.fallback import braking_plan
 from ..prediction import predict_lead
@@ -70,9 +70,9 @@ class SimConfig:
     is a ``cut_in`` collision, otherwise ``front``."""
 
     substeps: int = 4
-    tol_speed: float = 0.05
-    tol_box: float = 1e-3
-    tol_distance: float = 0.1
+    tol_speed: float = SPEED_LIMIT_TOL   # the plan check's tolerances (core/constraints.py)
+    tol_box: float = HARD_TOL
+    tol_distance: float = SLACK_TOL
     cut_in_window_s: float = 3.0
 
     def __post_init__(self) -> None:
