@@ -57,7 +57,7 @@ def test_dataset_train_resume_evaluate(tmp_path, capsys):
     report = tmp_path / "table.json"
     assert main(["evaluate", "--test", str(data / "test"), "--models", f"plannetx={run / 'best.pt'}",
                  "--json", str(report)]) == 0
-    res = json.loads(report.read_text())["results"]["plannetx"]
+    res = json.loads(report.read_text())["results"][f"plannetx={run / 'best.pt'}"]   # one row per entry
     assert res["n"] == 16 and math.isfinite(res["traj_mse"]) and math.isfinite(res["policy_mse"])
     assert "paper" in capsys.readouterr().out
 
