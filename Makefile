@@ -8,9 +8,15 @@ export PYTHONDONTWRITEBYTECODE := 1
 
 .PHONY: venv test demo bench clean
 
-$(STAMP): requirements.txt requirements-test.txt setup.py
+# torch's CPU build: the PyTorch CPU index serves the pinned version as a +cpu wheel, which pip prefers
+# over PyPI's CUDA-dependent wheel of the same version. `make TORCH_INDEX=` uses the default indexes only.
+TORCH_INDEX ?= https://download.pytorch.org/whl/cpu
+TORCH_PIN := $(shell grep -E '^torch==' requirements.txt | cut -d' ' -f1)
+
+$(STAMP): requirements.txt requirements-ros.txt requirements-test.txt setup.py
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --disable-pip-version-check -r requirements.txt -r requirements-test.txt
+	$(PY) -m pip install -q --disable-pip-version-check $(if $(TORCH_INDEX),--extra-index-url $(TORCH_INDEX)) "$(TORCH_PIN)"
+	$(PY) -m pip install -q --disable-pip-version-check -r requirements-ros.txt -r requirements.txt -r requirements-test.txt
 	$(PY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 

@@ -13,9 +13,10 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/params", glob("params/*.yaml")),
+        ("share/" + package_name + "/params", glob("params/*.yaml")),   # node and OCP parameters only
+        ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
-    install_requires=["setuptools", "numpy", "pyyaml", "casadi"],
+    install_requires=["setuptools", "numpy", "pyyaml", "casadi", "rosbags>=0.11"],  # rosbags: the planner node's provenance and every bag reader
     zip_safe=False,
     maintainer="plannetx_ros developers",
     maintainer_email="dev@plannetx.invalid",

@@ -51,3 +51,22 @@ def test_switch_reason_codes_drive_the_retry():
     assert switch.reason_code("retry in a moment") is None and not switch.should_retry(False, "retry in a moment")
     with pytest.raises(ValueError, match="building, rejected"):
         switch.switch_reason("later", "x")
+
+
+def test_launch_file_and_installed_params_follow_the_contract():
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    src = (root / "launch" / "plannetx.launch.py").read_text(encoding="utf-8")
+    tree = ast.parse(src)
+    assert any(isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description" for n in tree.body)
+    assert f'NAMESPACE = "{topics.NAMESPACE}"' in src
+    for node in topics.NODES:
+        assert f'executable="{node}", name="{node}"' in src and f'params, "{node}.yaml"' in src
+    setup = (root / "setup.py").read_text(encoding="utf-8")
+    assert 'glob("launch/*.launch.py")' in setup and '"rosbags' in setup
+    # params/ holds the nodes' and the OCP's parameters, nothing else (training recipes: configs/train/)
+    assert sorted(p.stem for p in (root / "params").glob("*.yaml")) == sorted(["ocp", *topics.NODES])
+    trained = {"plannetx", "plannetx_enc", "plannetx_lu", "bc"}   # a recipe per shipped trained model
+    assert trained <= {p.stem for p in (root / "configs" / "train").glob("*.yaml")}
