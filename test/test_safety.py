@@ -251,3 +251,23 @@ def test_mpc_casadi_near_standstill():
         plan = mpc.plan(p)
         assert not plan.status.fallback_used, plan.status.message
         p = next_step_problem(p, plan.states, CFG.t_d)
+
+
+def test_row_excess_torch_matches_check_plan():
+    """The training loss's rows (torch) agree with the one definition (check_plan) on random plans."""
+    import torch
+
+    from plannetx_ros.core.constraints import row_excess_torch
+    from plannetx_ros.core.learning.dataset import problem_params
+
+    rng = np.random.default_rng(2)
+    for _ in range(40):
+        p, _ = sample_problem(rng, CFG, overspeed=True)
+        X = braking_plan(CFG, p.x0)[0] if rng.uniform() < 0.3 else _cruise(float(p.x0[1]))
+        c = check_plan(CFG, X, p)
+        P = problem_params(p, CFG)
+        d, lim, vn = (t[0].numpy() for t in row_excess_torch(CFG, torch.as_tensor(X[None]), torch.as_tensor(P[None])))
+        assert max(0.0, d.max()) == pytest.approx(c.violation["safety_distance"], abs=1e-9)
+        assert max(0.0, vn.max()) == pytest.approx(c.violation["v_min"], abs=1e-12)
+        # the speed-limit row: equal away from the change (check_plan lets s == s_change take either limit)
+        assert max(0.0, lim.max()) >= c.violation["speed_limit"] - 1e-9

@@ -123,3 +123,19 @@ def check_plan(cfg: OcpConfig, states: np.ndarray, problem: PlanningProblem,
         need = safety_distance(cfg, v, L[:, 1])
         viol["safety_distance"] = max(0.0, float(np.max(need - (L[:, 0] - Y[:, 0]))))
     return PlanCheck(True, viol)
+
+
+def row_excess_torch(cfg: OcpConfig, X, P):
+    """The rows' signed excess over stages 1..N in torch, for training (a test pins it to
+    :func:`check_plan`): X (B, N+1, 4) states, P (B, N+1, 6) parameters [s_lead, v_lead, a_lead,
+    v_max_1, v_max_2, s_change]. Returns (distance [m], speed limit [m/s], v_min [m/s]), each (B, N):
+    positive where the row is broken (``check_plan``'s violation is the positive part's maximum;
+    the speed limit's bound is taken strictly at the change, without ``_S_TOL``)."""
+    import torch
+
+    s, v = X[:, 1:, 0], X[:, 1:, 1]
+    sl, vl = P[:, 1:, 0], P[:, 1:, 1]
+    need = torch.clamp((v * v - vl * vl) / (2.0 * cfg.a_brake) + v * cfg.t_brake, min=cfg.d_min)
+    dist = need - (sl - s)
+    vmax = torch.where(s < P[:, 1:, 5], P[:, 1:, 3], P[:, 1:, 4]).clamp(max=cfg.v_max)
+    return dist, v - vmax, cfg.v_min - v

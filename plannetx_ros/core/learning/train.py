@@ -47,7 +47,7 @@ class TrainConfig:
     model: backend name; width/depth: policy MLP; emb/heads/layers: encoder (plannetx_enc);
     lr: Adam learning rate, cosine-annealed to lr * lr_final_factor over ``epochs``;
     batch_size; epochs; seed; max_train/max_val: use at most that many instances (0 = all);
-    lookahead: PlanNetX look-ahead stage offsets (empty = the paper's stage-wise input); gamma: loss discount; threads: torch threads; time_budget_s: stop after this wall time (0 = none); stop_after: stop after this many epochs of the ``epochs``-long schedule (0 = all: a DAgger round that hands its model to the next collection);
+    lookahead: PlanNetX look-ahead stage offsets (empty = the paper's stage-wise input); gamma: loss discount; threads: torch threads; time_budget_s: stop after this wall time (0 = none); w_violation: weight of the row term of the loss (``RowPenalty``: the learned plan's violations of the safety distance, the speed limit and v >= 0 beyond the expert's, with small margins; 0 = the paper's L^x alone; validation and model selection use L^x alone); stop_after: stop after this many epochs of the ``epochs``-long schedule (0 = all: a DAgger round that hands its model to the next collection);
     init_from: checkpoint whose weights initialise the model (fine-tuning; same class and arguments,
     except ``project``, which changes no weight; a PlanNetX checkpoint may also start a PlanNetXEnc
     of the same width, depth and look-ahead: see ``init_enc_from_policy``);
@@ -92,6 +92,7 @@ class TrainConfig:
     ema: float = 0.0
     sampling: str = "uniform"
     sampling_mix: float = 0.5
+    w_violation: float = 0.0
 
     def __post_init__(self) -> None:
         if self.model not in BACKENDS:
@@ -119,6 +120,10 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.project must be true or false, got {self.project!r}")
         if self.project and self.model == "bc":
             raise ValueError("TrainConfig.project applies to plannetx, plannetx_enc, plannetx_lu, not bc")
+        if not (isinstance(self.w_violation, (int, float)) and 0.0 <= self.w_violation <= 1e4):
+            raise ValueError(f"TrainConfig.w_violation must be in [0, 1e4], got {self.w_violation!r}")
+        if self.w_violation and self.model not in ("plannetx", "plannetx_enc"):
+            raise ValueError("TrainConfig.w_violation applies to the L^x models (plannetx, plannetx_enc)")
         if isinstance(self.stop_after, bool) or not isinstance(self.stop_after, int) or self.stop_after < 0:
             raise ValueError(f"TrainConfig.stop_after must be an int >= 0 (0 = all epochs), got {self.stop_after!r}")
         if self.time_budget_s < 0:
@@ -162,10 +167,32 @@ def _model_args_of(model: torch.nn.Module) -> dict:
     return model_args(model)
 
 
+@dataclasses.dataclass(frozen=True)
+class RowPenalty:
+    """The optional row term of the loss (``TrainConfig.w_violation``): ``weight`` times the
+    discounted mean over stages of the squared hinge ``relu(e_hat - relu(e_star) + margin)`` of each
+    row's signed excess e (``constraints.row_excess_torch``: safety distance [m], speed limit [m/s],
+    v >= 0 [m/s]) of the learned plan against the expert's; margins [m, m/s, m/s] per row."""
+
+    cfg: OcpConfig
+    weight: float
+    margins: tuple = (0.05, 0.02, 0.0)
+
+
+def _row_term(rows: RowPenalty, Xh: torch.Tensor, X: torch.Tensor, P: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+    from ..constraints import row_excess_torch
+
+    mine = row_excess_torch(rows.cfg, Xh, P)
+    with torch.no_grad():
+        expert = row_excess_torch(rows.cfg, X, P)
+    pen = sum(torch.relu(e - torch.relu(x) + m).pow(2) for e, x, m in zip(mine, expert, rows.margins))
+    return (pen * w).sum(1) / w.shape[0]
+
+
 def loss_fn(backend: str, model: torch.nn.Module, x0: torch.Tensor, P: torch.Tensor, X: torch.Tensor,
-            U: torch.Tensor, gamma: float, reduce: bool = True) -> torch.Tensor:
+            U: torch.Tensor, gamma: float, reduce: bool = True, rows: Optional[RowPenalty] = None) -> torch.Tensor:
     """The training loss of ``backend`` on one batch (see module docstring): the batch mean, or
-    with ``reduce=False`` the per-instance losses (B,)."""
+    with ``reduce=False`` the per-instance losses (B,). ``rows``: add the row term (L^x models)."""
     if backend == "bc":
         per = (model(x0, P) - U[:, 0]).pow(2)
     else:
@@ -177,6 +204,8 @@ def loss_fn(backend: str, model: torch.nn.Module, x0: torch.Tensor, P: torch.Ten
         else:
             w = gamma ** torch.arange(1, n + 1, dtype=X.dtype)
             per = ((Xh[:, 1:] - X[:, 1:]).pow(2).sum(2) * w).sum(1) / n
+            if rows is not None and rows.weight > 0:
+                per = per + rows.weight * _row_term(rows, Xh, X, P, w)
     return per.mean() if reduce else per
 
 
@@ -260,6 +289,7 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
     with open(out / "train_config.json", "w", encoding="utf-8") as fh:
         json.dump(dataclasses.asdict(tcfg), fh, indent=1)
 
+    rows = RowPenalty(cfg, float(tcfg.w_violation)) if tcfg.w_violation else None
     torch.manual_seed(tcfg.seed)
     random.seed(tcfg.seed)
     np.random.seed(tcfg.seed)
@@ -340,9 +370,9 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
         for i in range(0, n, tcfg.batch_size):
             idx = perm[i:i + tcfg.batch_size]
             if weight is None:
-                loss = loss_fn(tcfg.model, model, x0[idx], P[idx], X[idx], U[idx], tcfg.gamma)
+                loss = loss_fn(tcfg.model, model, x0[idx], P[idx], X[idx], U[idx], tcfg.gamma, rows=rows)
             else:
-                per = loss_fn(tcfg.model, model, x0[idx], P[idx], X[idx], U[idx], tcfg.gamma, reduce=False)
+                per = loss_fn(tcfg.model, model, x0[idx], P[idx], X[idx], U[idx], tcfg.gamma, reduce=False, rows=rows)
                 score[idx] = per.detach()
                 loss = (per * weight[idx]).mean()
             opt.zero_grad(set_to_none=True)
