@@ -87,6 +87,7 @@ def test_canonical_forms_keep_the_mpc_optimum():
     cases = [
         (PlanningProblem(x0, None, (10.0, 20.0, 60.0)), (20.0, 20.0, math.inf), False),    # change passed
         (PlanningProblem(x0, None, (20.0, 10.0, 2000.0)), (20.0, 20.0, math.inf), False),  # out of reach
+        (PlanningProblem(x0, None, (16.0, 5.0, 210.0)), (16.0, 16.0, math.inf), False),    # out of reach at 16 m/s
         (PlanningProblem(x0, None, (50.0, 50.0, math.inf)), (CFG.v_max, CFG.v_max, math.inf), False),
         (PlanningProblem(x0, predict_lead(100.0 + 900.0, 10.0, 0.0, N, CFG.t_d, CFG.t_acc), (30.0, 30.0, math.inf)),
          (30.0, 30.0, math.inf), True),                                                    # lead out of reach
@@ -271,3 +272,19 @@ def test_row_excess_torch_matches_check_plan():
         assert max(0.0, vn.max()) == pytest.approx(c.violation["v_min"], abs=1e-12)
         # the speed-limit row: equal away from the change (check_plan lets s == s_change take either limit)
         assert max(0.0, lim.max()) >= c.violation["speed_limit"] - 1e-9
+
+
+def test_canonical_form_is_exact_on_random_problems():
+    """Over random problems (changes and leads, starts inside and beyond the boxes) the MPC's plan of
+    a problem equals that of its canonical form wherever a rule applied."""
+    mpc = make_planner("mpc", CFG, warm_start=False)
+    rng = np.random.default_rng(8)
+    changed = 0
+    for _ in range(600):
+        p, _ = sample_problem(rng, CFG, p_change=0.8, overspeed=True, widened=True)
+        q = canonical_problem(p, CFG)
+        if q is p:
+            continue
+        changed += 1
+        np.testing.assert_allclose(mpc.plan(p).states, mpc.plan(q).states, atol=2e-4)
+    assert changed > 20

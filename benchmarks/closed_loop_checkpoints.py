@@ -1,0 +1,62 @@
+"""Closed-loop distance of learned checkpoints to the MPC, per scenario kind (a development check for
+training rounds; `plannetx-ros benchmark` is the full benchmark of the registered backends).
+
+    .venv/bin/python benchmarks/closed_loop_checkpoints.py [--n 110] BACKEND[=CHECKPOINT] ...
+
+Runs the first N scenarios of the synthetic suite (kinds interleaved) and the CommonRoad files in
+../shared/data/commonroad (if present) with each planner and the MPC, and prints per kind the mean
+of d_s, d_v, d_a (core/evaluation/metrics.py:trajectory_distance), the v = 0 stops, the collisions
+(events) and the share of plans whose status is not a success.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from plannetx_ros.core.config import OcpConfig
+from plannetx_ros.core.evaluation.metrics import trajectory_distance
+from plannetx_ros.core.planners import make_planner
+from plannetx_ros.core.scenarios.commonroad import load_commonroad
+from plannetx_ros.core.scenarios.synthetic import synthetic_suite
+from plannetx_ros.core.sim import run_closed_loop
+
+CR = Path(__file__).resolve().parents[2] / "shared" / "data" / "commonroad"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("planners", nargs="+", help="BACKEND or BACKEND=CHECKPOINT")
+    ap.add_argument("--n", type=int, default=110, help="synthetic suite scenarios (default 110: 10 per kind)")
+    args = ap.parse_args()
+    cfg = OcpConfig()
+    scenarios = synthetic_suite(args.n, seed=0, cfg=cfg) if args.n else []
+    if CR.is_dir():
+        scenarios += load_commonroad(CR, cfg)
+    mpc = make_planner("mpc", cfg)
+    ref = {s.name: run_closed_loop(s, mpc).ego for s in scenarios}
+    for spec in args.planners:
+        name, _, path = spec.partition("=")
+        planner = make_planner(name, cfg, **({"checkpoint": path} if path else {}))
+        rows: dict[str, list] = {}
+        t0 = time.perf_counter()
+        for s in scenarios:
+            r = run_closed_loop(s, planner)
+            d = trajectory_distance(ref[s.name], r.ego)
+            rows.setdefault(s.kind, []).append((*d, r.count("v_negative"), r.count("collision"),
+                                                np.mean([not st.success for st in r.statuses])))
+        every = np.array([x for v in rows.values() for x in v])
+        print(f"== {spec} ({time.perf_counter() - t0:.0f} s): all n={len(every)} ds {every[:, 0].mean():.3f} "
+              f"dv {every[:, 1].mean():.3f} da {every[:, 2].mean():.3f} v=0 stops {every[:, 3].sum():.0f} "
+              f"collision events {every[:, 4].sum():.0f} non-success {every[:, 5].mean():.2f}")
+        for kind, v in rows.items():
+            v = np.array(v)
+            print(f"   {kind:18s} n={len(v):3d} ds {v[:, 0].mean():.3f} dv {v[:, 1].mean():.3f} da {v[:, 2].mean():.3f} "
+                  f"v=0 stops {v[:, 3].sum():.0f} collision events {v[:, 4].sum():.0f} non-success {v[:, 5].mean():.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
