@@ -180,6 +180,7 @@ def test_synthetic_suite_shares_names_and_duration():
     assert [s.kind for s in suite[:len(ALL_KINDS)]] == list(ALL_KINDS)   # interleaved: a prefix covers every kind
     assert all(parse_scenario(n) == s for n, s in zip(names[::97], suite[::97]))
     assert synthetic_suite(30, seed=2) == synthetic_suite(30, seed=2)
+    assert synthetic_suite(1540, limit=25) == suite[:25]
     assert all(suite_accepts(s) for s in suite)
     with pytest.raises(ValueError, match="n must be"):
         synthetic_suite(0)

@@ -11,10 +11,10 @@ import pytest
 
 from plannetx_ros.core import dynamics
 from plannetx_ros.core.config import OcpConfig
-from plannetx_ros.core.planners import available_planners, make_planner
-from plannetx_ros.core.scenarios import builtin_suite, make_scenario
+from plannetx_ros.core.planners import make_planner
 from plannetx_ros.core.runtime import BackendPool, InputBuffer, PlannerRuntimeConfig
 from plannetx_ros.core.runtime.player import PlayerConfig, control_at
+from plannetx_ros.core.scenarios import builtin_suite, make_scenario
 from plannetx_ros.core.sim import ClosedLoopSim, run_closed_loop, safety_distance
 from plannetx_ros.core.types import Plan, PlanStatus, SpeedLimit
 

@@ -47,7 +47,7 @@ def _load_scenarios(args, cfg):
     from ..core.scenarios import synthetic_suite
 
     if args.suite == "synthetic":
-        scenarios = synthetic_suite(args.n, args.seed, cfg)
+        scenarios = synthetic_suite(args.n, args.seed, cfg, limit=args.limit or None)
         label = f"synthetic (n={args.n}, seed={args.seed})"
     else:
         path = Path(args.suite)

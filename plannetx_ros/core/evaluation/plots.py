@@ -60,8 +60,8 @@ def plot_scenario(path: Path, scenario: str, records: Mapping[str, Mapping]) -> 
     axes[1].legend(fontsize=7, loc="best")
     axes[3].legend(fontsize=6, ncol=2, loc="best")
     fig.suptitle(scenario)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.subplots_adjust(left=0.1, right=0.97, top=0.95, bottom=0.06, hspace=0.12)
+    fig.savefig(path, dpi=80)
     plt.close(fig)
 
 
@@ -81,8 +81,8 @@ def plot_distance_distribution(path: Path, rows: Sequence[Mapping], planners: Se
         ax.legend(fontsize=8)
     ax.set_xlabel("‖Δs‖ per scenario [m] (RMS over steps, vs the reference)")
     ax.set_ylabel("scenarios")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.subplots_adjust(left=0.1, right=0.97, top=0.95, bottom=0.13)
+    fig.savefig(path, dpi=80)
     plt.close(fig)
 
 
@@ -100,6 +100,6 @@ def plot_time_cdf(path: Path, times: Mapping[str, np.ndarray]) -> None:
     ax.set_ylabel("fraction of plans")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.subplots_adjust(left=0.1, right=0.97, top=0.95, bottom=0.13)
+    fig.savefig(path, dpi=80)
     plt.close(fig)

@@ -250,8 +250,8 @@ def solve_times(records: Iterable[dict]) -> dict[str, np.ndarray]:
 def timing_pass(scenarios: Sequence[Scenario], planners: Sequence[str], cfg: OcpConfig, reference: str,
                 instances: int = 200, reps: int = 20) -> dict[str, dict]:
     """Policy and planning time the paper's way on the closed-loop problems: ``instances`` problems the
-    reference saw (spread evenly over its runs), each timed ``reps`` times, the minimum kept; median and
-    95 % quantile over problems [ms]. Policy time = ``first_control`` where a planner has it (the
+    reference saw (5 per scenario, spread over its steps, from scenarios spread over the suite), each
+    timed ``reps`` times, the minimum kept; median and 95 % quantile over problems [ms]. Policy time = ``first_control`` where a planner has it (the
     learned ones), else the whole plan. MPCs are built without warm start (independent problems)."""
     from ..planners import make_planner
     from ..sim.closed_loop import ClosedLoopSim
@@ -259,19 +259,18 @@ def timing_pass(scenarios: Sequence[Scenario], planners: Sequence[str], cfg: Ocp
     set_single_thread()
     ref = make_planner(reference, cfg)
     problems = []
-    per = max(1, int(math.ceil(instances / max(1, len(scenarios)))))
-    for sc in scenarios:
-        sim = ClosedLoopSim(sc, cfg)
+    per = 5  # problems per scenario, evenly spread over its steps (not the start only)
+    picks = np.unique(np.linspace(0, len(scenarios) - 1, max(1, int(math.ceil(instances / per)))).round().astype(int))
+    for idx_sc in picks:
+        sim = ClosedLoopSim(scenarios[int(idx_sc)], cfg)
         ref.reset()
         seen = []
         while not sim.done:
             prob = sim.observe().problem()
             seen.append(prob)
             sim.step(ref.plan(prob).controls[0])
-        idx = np.linspace(0, len(seen) - 1, min(per, len(seen))).round().astype(int)
+        idx = np.linspace(0, len(seen) - 1, per + 2)[1:-1].round().astype(int)
         problems.extend(seen[i] for i in idx)
-        if len(problems) >= instances:
-            break
     problems = problems[:instances]
 
     def min_time(fn, arg) -> float:

@@ -34,8 +34,8 @@ def table2(aggregates: Mapping[str, Mapping], timing: Optional[Mapping[str, Mapp
     """The paper's Table 2: one row per planner, ours (paper) per cell. Distances are means over
     scenarios of the per-scenario RMS distance to the reference's driven trajectory; times the p95 of
     the timing pass (min over repetitions), '-' where not measured."""
-    lines = [f"| Method | Avg ‖Δs‖ [m] | Avg ‖Δv‖ [m/s] | Avg ‖Δa‖ [m/s²] | Policy time p95 [ms] | "
-             f"Planning time p95 [ms] |", "|---|---|---|---|---|---|"]
+    lines = ["| Method | Avg ‖Δs‖ [m] | Avg ‖Δv‖ [m/s] | Avg ‖Δa‖ [m/s²] | Policy time p95 [ms] | "
+             "Planning time p95 [ms] |", "|---|---|---|---|---|---|"]
     for name in planners:
         agg = aggregates.get(name, {}).get("all", {})
         paper = PAPER_TABLE2.get(name, {})

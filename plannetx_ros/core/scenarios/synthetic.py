@@ -365,23 +365,33 @@ def suite_counts(n: int) -> dict[str, int]:
     return base
 
 
-def synthetic_suite(n: int = 1540, seed: int = 0, cfg: Optional[OcpConfig] = None) -> list[Scenario]:
+def synthetic_suite(n: int = 1540, seed: int = 0, cfg: Optional[OcpConfig] = None,
+                    limit: Optional[int] = None) -> list[Scenario]:
     """The benchmark's synthetic suite: ``n`` scenarios (the paper's 1540 by default) split over
     ``ALL_KINDS`` by ``SUITE_SHARES`` (:func:`suite_counts`); kind k gets the n_k first accepted seeds
     from ``seed`` on (names ``<kind>_<seed>``), skipping the seeds :func:`suite_accepts` rejects (a built-in ``cut_in`` or
     ``speed_limit_down`` whose collision or speed-limit violation is unavoidable). Deterministic; the
     kinds interleaved (the first scenario of every kind, then the second, ...), so that any prefix of
-    the suite covers the kinds evenly."""
+    the suite covers the kinds evenly. ``limit``: only the first ``limit`` scenarios of that order
+    (generated without the rest)."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be an int >= 0, got {seed!r}")
     counts = suite_counts(n)
+    order = [(k, i) for i in range(max(counts.values())) for k in ALL_KINDS if i < counts[k]]
+    if limit is not None:
+        if isinstance(limit, bool) or not isinstance(limit, (int, np.integer)) or limit < 0:
+            raise ValueError(f"limit must be an int >= 0, got {limit!r}")
+        order = order[:limit]
+    need = {k: 0 for k in ALL_KINDS}
+    for k, i in order:
+        need[k] = max(need[k], i + 1)
     per_kind = {}
     for k in ALL_KINDS:
         got, s = [], int(seed)
-        while len(got) < counts[k]:
+        while len(got) < need[k]:
             sc = make_scenario(k, s, cfg)
             if suite_accepts(sc, cfg):
                 got.append(sc)
             s += 1
         per_kind[k] = got
-    return [per_kind[k][i] for i in range(max(counts.values())) for k in ALL_KINDS if i < counts[k]]
+    return [per_kind[k][i] for k, i in order]
