@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: venv test demo bench clean
+.PHONY: venv test test-fast lint demo bench clean
 
 # torch's CPU build: the PyTorch CPU index serves the pinned version as a +cpu wheel, which pip prefers
 # over PyPI's CUDA-dependent wheel of the same version. `make TORCH_INDEX=` uses the default indexes only.
@@ -22,11 +22,21 @@ $(STAMP): requirements.txt requirements-ros.txt requirements-test.txt setup.py
 
 venv: $(STAMP)
 
+# the whole suite, slow tests included (CI)
 test: $(STAMP)
 	ROS_LOG_DIR=$$(mktemp -d) $(PY) -m pytest -q test
 
+# the inner loop: without the tests marked slow (> 20 s: IPOPT references, multi-process runs)
+test-fast: $(STAMP)
+	ROS_LOG_DIR=$$(mktemp -d) $(PY) -m pytest -q -m "not slow" test
+
+# ruff over the project (ruff.toml), mypy over core/ and msg_adapters/ (mypy.ini)
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy
+
 demo: $(STAMP)
-	$(VENV)/bin/plannetx-ros demo-nodes --out demo_out --overwrite
+	$(VENV)/bin/plannetx-ros demo --out demo_out --overwrite
 
 bench: $(STAMP)
 	$(VENV)/bin/plannetx-ros bench mpc --instances 200

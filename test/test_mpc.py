@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from plannetx_ros.core import dynamics
 from plannetx_ros.core.config import OcpConfig
 from plannetx_ros.core.planners import available_planners, make_planner
+from plannetx_ros.core.planners.convex import SolveFaults
 from plannetx_ros.core.prediction import predict_lead
 from plannetx_ros.core.sampling import next_step_problem, sample_problem
 from plannetx_ros.core.types import PlanningProblem
@@ -257,10 +258,7 @@ def test_without_a_compiler_the_mpc_falls_back_to_casadi(tmp_path):
 def _enumerated_optimum(planner, p: PlanningProblem):
     """Best objective over every crossing stage K, each P(K) solved exactly (no branch-and-bound);
     None when some P(K) needed the reduced exact penalty (its objective is on another scale)."""
-    lim = planner._limits(p)
-    lead = None if p.lead is None else np.ascontiguousarray(p.lead[1:, :2])
-    ks = [1] if lim[3] == "none" else range(1, CFG.horizon + 2)
-    res = [planner.ocp.solve(p.x0, planner._bounds(lim, k, k), lead) for k in ks]
+    res = [planner.solve_crossing(p, k) for k in planner.crossing_stages(p)]
     if any(r.penalty < planner.ocp.rho for r in res):
         return None
     return min(r.objective for r in res if r.ok)
@@ -293,8 +291,8 @@ def test_receding_horizon_branch_and_bound_shortcuts_keep_the_global_optimum(mon
         calls["warm_solves"] = 0
         w = pl.plan(q)
         if bnb == "native":
-            calls["reused"] += int(pl._bnb_out[7])
-            calls["seeded"] += int(pl._bnb_out[8])
+            calls["reused"] += pl.last_bnb_counts["reused"]
+            calls["seeded"] += pl.last_bnb_counts["seeded"]
         else:
             calls["seeded"] += calls["warm_solves"] >= 2   # the root and the seed at the previous K
         if w.status.solver_status != "optimal":
@@ -317,18 +315,17 @@ def test_dual_bound_cutoff_is_a_valid_lower_bound():
     n_cut = 0
     for i in range(60):
         p, _ = sample_problem(rng, CFG, overspeed=i % 2 == 1)
-        lim = pl._limits(p)
-        lead = None if p.lead is None else np.ascontiguousarray(p.lead[1:, :2])
+        ks = pl.crossing_stages(p)
         k = int(rng.integers(1, CFG.horizon + 2))
-        b = pl._bounds(lim, k, k) if lim[3] != "none" else pl._bounds(lim, 1, 1)
-        ref = pl.ocp.solve(p.x0, b, lead)
+        k = k if k in ks else 1
+        ref = pl.solve_crossing(p, k)
         if not ref.ok or ref.penalty < pl.ocp.rho:
             continue
         gap = 1e-6 * max(1.0, abs(ref.objective))
-        above = pl.ocp.solve(p.x0, b, lead, cutoff=ref.objective + gap)
+        above = pl.solve_crossing(p, k, cutoff=ref.objective + gap)
         assert above.ok and not above.cut_off, (i, above.status)
         assert abs(above.objective - ref.objective) <= 1e-7 * max(1.0, abs(ref.objective))
-        below = pl.ocp.solve(p.x0, b, lead, cutoff=ref.objective - 1e3 * gap - 1.0)
+        below = pl.solve_crossing(p, k, cutoff=ref.objective - 1e3 * gap - 1.0)
         if below.cut_off:
             n_cut += 1
             assert ref.objective - 1e3 * gap - 1.0 < below.objective <= ref.objective + gap, (i, below.objective)
@@ -350,11 +347,9 @@ def test_a_crossing_solved_only_at_a_reduced_penalty_is_bounded_not_compared(whi
     while sum(checked.values()) < 8:
         p, info = sample_problem(rng, CFG, p_change=1.0, overspeed=True)
         pl = make_planner("mpc", CFG, warm_start=False, bnb=bnb)
-        lim = pl._limits(p)
-        if lim[3] == "none":
+        if len(pl.crossing_stages(p)) == 1:
             continue
-        lead = None if p.lead is None else np.ascontiguousarray(p.lead[1:, :2])
-        objs = [pl.ocp.solve(p.x0, pl._bounds(lim, k, k), lead) for k in range(1, CFG.horizon + 2)]
+        objs = [pl.solve_crossing(p, k) for k in pl.crossing_stages(p)]
         if any(r.penalty < pl.ocp.rho or not r.ok for r in objs):
             continue
         f = np.array([r.objective for r in objs])
@@ -362,9 +357,8 @@ def test_a_crossing_solved_only_at_a_reduced_penalty_is_bounded_not_compared(whi
         k0 = int(np.argmin(f) if which == "best" else np.argmax(f)) + 1
         # fault injection: every solve of P(k0) fails at the configured exact penalty (as a start
         # far beyond a bound sometimes does), so the C solver takes its real reduced-penalty path
-        pl._fail_k = k0
-        plan = pl.plan(p)
-        pl._fail_k = 0
+        faulty = make_planner("mpc", CFG, warm_start=False, bnb=bnb, faults=SolveFaults(fail_crossing=k0))
+        plan = faulty.plan(p)
         tol = 1e-7 * max(1.0, abs(ref))
         assert np.all(np.isfinite(plan.states)) and not plan.status.fallback_used
         assert plan.status.objective >= ref - tol, (plan.status.objective, ref)

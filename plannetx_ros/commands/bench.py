@@ -90,17 +90,14 @@ def run_mpc(args: argparse.Namespace) -> int:
         first = planner.plan(problem)
         if not is_crash_free(first.status.max_slack) and not first.status.fallback_used:
             continue
-        mem = getattr(planner, "memory", None)
         nxt = next_step_problem(problem, first.states, cfg.t_d)
         cold, warm = np.inf, np.inf
         for _ in range(args.repeats):
+            # each cold plan of ``problem`` leaves the warm start that the next step uses
             planner.reset()
             t0 = time.perf_counter()
             pc = planner.plan(problem)
             cold = min(cold, time.perf_counter() - t0)
-        for _ in range(args.repeats):
-            if mem is not None:
-                planner.memory = mem
             t0 = time.perf_counter()
             pw = planner.plan(nxt)
             warm = min(warm, time.perf_counter() - t0)
@@ -119,7 +116,8 @@ def run_mpc(args: argparse.Namespace) -> int:
     change = np.array([r["change"] for r in rows])
     result = {
         "date": _dt.date.today().isoformat(), "machine": platform.processor() or platform.machine(),
-        "planner": args.planner, "mode": args.mode, "bnb": args.bnb, "overspeed": args.overspeed, "instances": len(rows), "drawn": drawn,
+        "planner": args.planner, "mode": args.mode, "bnb": args.bnb, "overspeed": args.overspeed,
+        "instances": len(rows), "drawn": drawn,
         "rejected_crash": drawn - len(rows), "repeats": args.repeats, "seed": args.seed,
         "cold": _quantiles(cold), "warm": _quantiles(warm),
         "cold_change": _quantiles(cold[change]) if change.any() else None,

@@ -84,6 +84,21 @@ def _split_uetl(flat: np.ndarray, n: int) -> tuple:
     return flat[:a], flat[a:b], flat[b:c], flat[c:]
 
 
+@dataclasses.dataclass(frozen=True)
+class SolveFaults:
+    """Fault injection (the documented seam for tests; production uses the default, no fault):
+    ``fail_crossing`` = K > 0 makes every solve of the crossing subproblem P(K) fail at the configured
+    exact penalty, as a start far beyond a bound sometimes does, so the solver takes its real
+    reduced-penalty path. Passed to ``MpcPlanner(faults=...)`` (``make_planner("mpc", faults=...)``)."""
+
+    fail_crossing: int = 0
+
+    def __post_init__(self) -> None:
+        k = self.fail_crossing
+        if isinstance(k, bool) or not isinstance(k, int) or k < 0:
+            raise ValueError(f"SolveFaults.fail_crossing must be an int >= 0 (0 = no fault), got {k!r}")
+
+
 class ConvexOcp:
     """Builds everything that does not change between solves once (matrices, weights, buffers)."""
 
@@ -166,7 +181,7 @@ class ConvexOcp:
 
     def solve(self, x0: np.ndarray, bounds: np.ndarray, lead: Optional[np.ndarray],
               warm: Optional[tuple] = None, cutoff: float = math.inf, primal: Optional[np.ndarray] = None,
-              _fail_full: bool = False) -> ConvexResult:
+              fail: bool = False) -> ConvexResult:
         """Solve for x0 (4,), bounds (N, 8) and lead (N, 2) [s, v] of stages 1..N (or None).
 
         ``cutoff``: the IPM may stop as soon as a Lagrangian dual bound proves the optimum to be
@@ -174,8 +189,8 @@ class ConvexOcp:
         incumbent. ``primal`` (N,): without ``warm``, start from these controls (slacks and
         multipliers cold). Only the ``ipm`` engine uses these two. A failed solve is retried in C (cold, then
         with a safer step, then with the exact penalty reduced: ``penalty`` says which; iterations
-        count every attempt). ``_fail_full``: fault injection for tests (every attempt at the
-        configured penalty fails).
+        count every attempt). ``fail``: fault injection (every attempt at the configured penalty
+        fails; see :class:`SolveFaults`).
         """
         if self.engine == "casadi":
             return self._solve_casadi(x0, bounds, lead)
@@ -193,7 +208,7 @@ class ConvexOcp:
             self._U[:] = primal
             start = 2
         self._lib.plx_convex(self._p_ctx, self.n, self.max_iter, int(has_lead), start, cutoff,
-                             int(_fail_full), self._p_meta)
+                             int(fail), self._p_meta)
         return _result(self._meta, self._X.copy(), self._uetl.copy(), self.n, float(self._meta[1]))
 
     def set_warm(self, warm: tuple, flat: Optional[np.ndarray] = None) -> None:

@@ -48,7 +48,7 @@ import numpy as np
 from ..config import OcpConfig
 from ..types import Plan, PlanningProblem, PlanStatus
 from ._native import NativeSolverUnavailable
-from .convex import ConvexOcp, ConvexResult
+from .convex import ConvexOcp, ConvexResult, SolveFaults
 from .fallback import braking_plan
 
 log = logging.getLogger(__name__)
@@ -71,13 +71,14 @@ class MpcPlanner:
     stages per level, measured max 672 IPM iterations per plan vs 425) or 'bisect'; ``bnb`` where
     the branch-and-bound runs: 'native' (default with the ipm engine: in C, ``plx_bnb``) or
     'python' (``_solve``, the reference: the same solves in the same order, tested equal plan for
-    plan; always used with the casadi engine and in local mode).
+    plan; always used with the casadi engine and in local mode); ``faults`` a :class:`SolveFaults`
+    (fault injection for tests; default none).
     """
 
     def __init__(self, cfg: OcpConfig, engine: str = "ipm", warm_start: bool = True, mode: str = "global",
                  exact_penalty: float = 1e8, tol: float = 1e-8, max_iter: int = 200,
                  bnb_rel_tol: float = 1e-9, local_steps: int = 2, name: str = "mpc",
-                 branching: str = "hybrid", bnb: str = "native") -> None:
+                 branching: str = "hybrid", bnb: str = "native", faults: Optional[SolveFaults] = None) -> None:
         if mode not in ("global", "local"):
             raise ValueError(f"mode must be one of 'global', 'local', got {mode!r}")
         if not 0 <= bnb_rel_tol < 1e-3:
@@ -117,7 +118,9 @@ class MpcPlanner:
             self.ocp.pool()
             self._bnb_out = np.zeros(9)   # see plx_bnb's ``out``
             self._p_bnb_out = self._bnb_out.ctypes.data
-        self._fail_k = 0   # fault injection for tests: P(K) for this K fails at the configured penalty
+        if faults is not None and not isinstance(faults, SolveFaults):
+            raise ValueError(f"faults must be a SolveFaults, got {type(faults).__name__}")
+        self.faults = faults or SolveFaults()
         self._prev: Optional[tuple[ConvexResult, int, list]] = None  # (result, K, x1 planned as floats)
 
     # ------------------------------------------------------------------ public API
@@ -126,13 +129,27 @@ class MpcPlanner:
         self._prev = None
 
     @property
-    def memory(self):
-        """Opaque warm-start memory (previous solution and crossing stage); settable, for benchmarks."""
-        return self._prev
+    def last_bnb_counts(self) -> Optional[dict[str, int]]:
+        """Shortcuts the native branch-and-bound took in the last plan: ``reused`` (relaxations
+        answered by a parent's solution) and ``seeded`` (1 if the incumbent was seeded at the previous
+        crossing stage); None with the Python branch-and-bound or before the first plan."""
+        if not self._native or not self._bnb_out.any():
+            return None
+        return {"reused": int(self._bnb_out[7]), "seeded": int(self._bnb_out[8])}
 
-    @memory.setter
-    def memory(self, value) -> None:
-        self._prev = value
+    def crossing_stages(self, problem: PlanningProblem) -> range:
+        """The crossing stages K a plan of ``problem`` can take: 1..N+1 with a speed-limit change ahead,
+        else only 1 (one subproblem)."""
+        return range(1, 2) if self._limits(problem)[3] == "none" else range(1, self.config.horizon + 2)
+
+    def solve_crossing(self, problem: PlanningProblem, k: int, cutoff: float = math.inf) -> ConvexResult:
+        """The exact convex subproblem P(K) with the speed-limit crossing at stage ``k`` (one of
+        :meth:`crossing_stages`), solved cold: the branch-and-bound's building block, for analyses
+        and tests (the plan is the best of these)."""
+        if k not in self.crossing_stages(problem):
+            raise ValueError(f"k must be in {self.crossing_stages(problem)}, got {k}")
+        lead = None if problem.lead is None else np.ascontiguousarray(problem.lead[1:, :2])
+        return self.ocp.solve(problem.x0, self._bounds(self._limits(problem), k, k), lead, cutoff=cutoff)
 
     def plan(self, problem: PlanningProblem) -> Plan:
         t0 = time.perf_counter()
@@ -301,7 +318,7 @@ class MpcPlanner:
         def solve(lo: int, hi: int, ws=None, cutoff: float = math.inf, primal=None) -> ConvexResult:
             nonlocal n_solves, iters
             r = self.ocp.solve(x0, self._bounds(lim, lo, hi, bnd_buf), lead, ws, cutoff, primal,
-                               _fail_full=lo == hi == self._fail_k)
+                               fail=lo == hi == self.faults.fail_crossing)
             n_solves += 1
             iters += r.iterations
             return r
@@ -460,8 +477,8 @@ class MpcPlanner:
         lim = (min(vmax, v1), min(vmax, max(v1, v2)), min(vmax, v2), 0.0 if kind == "none" else sc, _KIND[kind])
         prev = self._warm_source(problem) if self.warm_start else None
         k_prev, root_cold = self._previous_step(prev is not None)
-        rc = self.ocp.branch_and_bound(problem.x0, lead, lim, prev, k_prev or 0, int(root_cold), self._fail_k,
-                                       self._p_bnb_out)
+        rc = self.ocp.branch_and_bound(problem.x0, lead, lim, prev, k_prev or 0, int(root_cold),
+                                       self.faults.fail_crossing, self._p_bnb_out)
         out = self._bnb_out
         if rc != 0:
             raise RuntimeError("branch-and-bound ran out of solution slots")
