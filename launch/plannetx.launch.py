@@ -10,11 +10,12 @@ without the ROS CLI is ``plannetx-ros launch``.
 import os
 
 from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
+
+from launch import LaunchDescription
 
 NAMESPACE = "/plannetx"   # msg_adapters.topics.NAMESPACE (the launch file runs without the package's Python)
 

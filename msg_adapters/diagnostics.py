@@ -18,7 +18,6 @@ from plannetx_ros.core.types import PlanStatus
 from .stamps import ns_to_time, time_to_ns
 from .topics import LOGGER_STATUS_NAME, PLANNER_STATUS_NAME, PLAYER_STATUS_NAME  # noqa: F401  (re-exported)
 
-
 OK, WARN, ERROR = 0, 1, 2
 
 

@@ -3,8 +3,6 @@ from __future__ import annotations
 
 import re
 import signal
-import subprocess
-import time
 
 import pytest
 
@@ -16,9 +14,9 @@ from rosbags.typesys import Stores, get_typestore  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 import msg_adapters as ma  # noqa: E402
+from msg_adapters.topics import interface_qos  # noqa: E402
 from plannetx_ros.commands._ros_client import RosClient  # noqa: E402
 from plannetx_ros.commands.launch import NodeGroup, run_loop  # noqa: E402
-from msg_adapters.topics import interface_qos  # noqa: E402
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 

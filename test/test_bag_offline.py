@@ -18,15 +18,23 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 import msg_adapters as ma
-from msg_adapters.topics import (CONTROLS_TOPIC, DIAGNOSTIC_ARRAY, EGO_STATE_TOPIC, FLOAT64_MULTI_ARRAY,
-                                 JOINT_TRAJECTORY, LEAD_PREDICTION_TOPIC, PLAN_TOPIC, PLANNER_STATUS_TOPIC,
-                                 SPEED_LIMIT_TOPIC)
+from msg_adapters.topics import (
+    CONTROLS_TOPIC,
+    DIAGNOSTIC_ARRAY,
+    EGO_STATE_TOPIC,
+    FLOAT64_MULTI_ARRAY,
+    JOINT_TRAJECTORY,
+    LEAD_PREDICTION_TOPIC,
+    PLAN_TOPIC,
+    PLANNER_STATUS_TOPIC,
+    SPEED_LIMIT_TOPIC,
+)
 from plannetx_ros.core.config import OcpConfig
 from plannetx_ros.core.planners import make_planner
 from plannetx_ros.core.scenarios import parse_scenario
 from plannetx_ros.core.sim.closed_loop import ClosedLoopSim
 from plannetx_ros.core.types import Plan, PlanStatus
-from plannetx_ros.offline import bag_info, check_bag, load_run, reindex
+from plannetx_ros.offline import bag_info, check_bag, load_run
 from plannetx_ros.offline.bagfile import MARKER, BagWriter, validate_mcap
 from plannetx_ros.offline.cdr import to_cdr
 

@@ -14,17 +14,23 @@ pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
+from test_bag_offline import write_closed_loop_bag  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 import msg_adapters as ma  # noqa: E402
-from msg_adapters.topics import (EGO_STATE_TOPIC, LEAD_PREDICTION_TOPIC, LOGGER_STATUS_TOPIC, PLAN_TOPIC,  # noqa: E402
-                                 PLANNER_STATUS_TOPIC, SPEED_LIMIT_TOPIC, interface_qos, logger_status_qos)
+from msg_adapters.topics import (  # noqa: E402
+    EGO_STATE_TOPIC,
+    LEAD_PREDICTION_TOPIC,
+    LOGGER_STATUS_TOPIC,
+    PLANNER_STATUS_TOPIC,
+    SPEED_LIMIT_TOPIC,
+    interface_qos,
+    logger_status_qos,
+)
 from plannetx_ros.commands._ros_client import RosClient  # noqa: E402
 from plannetx_ros.commands.launch import STOP_ORDER, NodeGroup, run_loop  # noqa: E402
 from plannetx_ros.offline import bag_info, load_run  # noqa: E402
 from plannetx_ros.offline.bagfile import validate_mcap  # noqa: E402
-
-from test_bag_offline import write_closed_loop_bag  # noqa: E402
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 CLI = [sys.executable, "-m", "plannetx_ros.cli"]

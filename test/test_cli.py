@@ -265,9 +265,9 @@ def test_nodes_report_parameter_type_and_range_errors_in_one_line(ros_env):
 
 
 def test_cli_helpers_write_strict_json():
-    from plannetx_ros.commands._jsonio import dumps, jsonable
-
     import numpy as np
+
+    from plannetx_ros.commands._jsonio import dumps, jsonable
 
     assert _strict_json(dumps({"a": float("nan"), "b": np.array([1.0, np.inf]), 3: np.int64(2)})) == \
         {"a": None, "b": [1.0, None], "3": 2}

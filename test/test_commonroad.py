@@ -213,10 +213,10 @@ def test_ego_id_replaces_a_recorded_vehicle(raw):
 def test_2020a_file_with_speed_limit_signs(tmp_path, scenarios):
     """A scenario written in format 2020a by commonroad-io's writer, with MAX_SPEED signs added on the
     ego lane: one in force at the ego's start (lanelet 31, behind it) and one ahead (on lanelet 29)."""
+    import shapely
     from commonroad.common.writer.file_writer_interface import OverwriteExistingFile
     from commonroad.common.writer.file_writer_xml import XMLFileWriter
     from commonroad.scenario.traffic_sign import TrafficSign, TrafficSignElement, TrafficSignIDUsa
-    import shapely
 
     src = DATA / "USA_US101-2_1_T-1.xml"
     cr, problems = _read_cr(src)  # a fresh copy: signs are added to it
@@ -254,12 +254,12 @@ def test_empty_road_and_a_parked_vehicle(tmp_path):
     """2020a files written from US-101-4 with its recorded vehicles removed: without traffic the
     duration is the planning problem's latest goal time (time steps 90..100); a parked vehicle (a
     static obstacle) 30 m ahead in the ego lane is a lead standing still, and the MPC stops behind it."""
+    import shapely
     from commonroad.common.writer.file_writer_interface import OverwriteExistingFile
     from commonroad.common.writer.file_writer_xml import XMLFileWriter
     from commonroad.geometry.obstacle_shapes.rect_obstacle_shape import RectObstacleShape
     from commonroad.scenario.obstacle import ObstacleType, StaticObstacle
     from commonroad.scenario.state import InitialState
-    import shapely
 
     from plannetx_ros.core.planners import make_planner
     from plannetx_ros.core.sim import run_closed_loop

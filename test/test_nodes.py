@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import math
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,13 +17,13 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 import msg_adapters as ma  # noqa: E402
+from msg_adapters.topics import interface_qos  # noqa: E402
 from plannetx_ros.core.config import OcpConfig  # noqa: E402
 from plannetx_ros.core.planners import make_planner  # noqa: E402
 from plannetx_ros.core.prediction import predict_lead  # noqa: E402
 from plannetx_ros.core.scenarios import make_scenario  # noqa: E402
 from plannetx_ros.core.sim import run_closed_loop  # noqa: E402
 from plannetx_ros.core.types import PlanningProblem  # noqa: E402
-from msg_adapters.topics import interface_qos  # noqa: E402
 
 CFG = OcpConfig()
 N, TD = CFG.horizon, CFG.t_d

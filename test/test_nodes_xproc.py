@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -14,9 +13,9 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 import msg_adapters as ma  # noqa: E402
-from plannetx_ros.commands.launch import NodeGroup  # noqa: E402
-from plannetx_ros.commands._ros_client import RosClient  # noqa: E402
 from msg_adapters.topics import interface_qos  # noqa: E402
+from plannetx_ros.commands._ros_client import RosClient  # noqa: E402
+from plannetx_ros.commands.launch import NodeGroup  # noqa: E402
 from plannetx_ros.offline import bag_info, read_messages, run_summary  # noqa: E402
 
 CLI = [str(Path(sys.executable).parent / "plannetx-ros")]

@@ -23,10 +23,10 @@ def main(argv: Optional[list[str]] = None) -> int:
     from trajectory_msgs.msg import JointTrajectory
 
     import msg_adapters as ma
+    from msg_adapters.topics import CONTROLS, EGO_STATE, NAMESPACE, PLAN, PLANNER_STATUS, interface_qos
 
     from ..core.config import OcpConfig
     from ..core.types import Plan, PlanStatus
-    from msg_adapters.topics import CONTROLS, EGO_STATE, NAMESPACE, PLAN, PLANNER_STATUS, interface_qos
 
     rclpy.init(args=argv)
     node = Node("relay", namespace=NAMESPACE, start_parameter_services=False)

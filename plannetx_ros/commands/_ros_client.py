@@ -1,10 +1,9 @@
 """A small in-process ROS client (private Context, own domain) used by demo-nodes and bench-ros."""
 from __future__ import annotations
 
-import time
-
 import os
 import threading
+import time
 from typing import Any, Callable, Optional
 
 import rclpy
@@ -88,8 +87,7 @@ class SwapAt(threading.Thread):
     def run(self) -> None:
         from rosgraph_msgs.msg import Clock
 
-        from msg_adapters.topics import (CLOCK, EGO_STATE_TOPIC, LEAD_PREDICTION_TOPIC, SPEED_LIMIT_TOPIC,
-                                         interface_qos)
+        from msg_adapters.topics import CLOCK, EGO_STATE_TOPIC, LEAD_PREDICTION_TOPIC, SPEED_LIMIT_TOPIC, interface_qos
 
         try:
             client = RosClient(self.domain_id, "plannetx_swap")

@@ -20,7 +20,8 @@ def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--planners", default="mpc,bc,plannetx,plannetx_enc,plannetx_lu",
                    help="comma-separated planners; missing checkpoints are skipped (default %(default)s)")
     p.add_argument("--instances", type=int, default=1000, help="random inputs (default and paper: %(default)s)")
-    p.add_argument("--reps", type=int, default=20, help="repetitions per input, minimum kept (default and paper: %(default)s)")
+    p.add_argument("--reps", type=int, default=20,
+                   help="repetitions per input, minimum kept (default and paper: %(default)s)")
     p.add_argument("--seed", type=int, default=7, help="seed of the random inputs (default %(default)s)")
     p.add_argument("--ablation", action="store_true", help="also time PlanNetX inference variants")
     p.add_argument("--json", default=None, help="also write the results to this new JSON file (default: none)")

@@ -37,13 +37,18 @@ def latency(args: argparse.Namespace) -> dict[str, Any]:
     from trajectory_msgs.msg import JointTrajectory
 
     import msg_adapters as ma
+    from msg_adapters.topics import (
+        EGO_STATE_TOPIC,
+        LEAD_PREDICTION_TOPIC,
+        PLAN_TOPIC,
+        PLANNER_STATUS_TOPIC,
+        SPEED_LIMIT_TOPIC,
+        interface_qos,
+    )
 
     from ..core.config import OcpConfig
     from ..core.planners import available_planners
     from ..core.sampling import sample_problem
-    from msg_adapters.topics import (EGO_STATE_TOPIC, LEAD_PREDICTION_TOPIC, PLAN_TOPIC, PLANNER_STATUS_TOPIC,
-                                     SPEED_LIMIT_TOPIC, interface_qos)
-
     from ._ros_client import RosClient
     from .launch import NodeGroup, ros_env
 
@@ -88,7 +93,7 @@ def latency(args: argparse.Namespace) -> dict[str, Any]:
             pub_lim.publish(ma.speed_limit_to_msg(prob.speed_limit))
             t_pub = time.perf_counter()
             pub_ego.publish(ma.state_to_msg(prob.x0, stamp))
-            client.spin_until(lambda: stamp in recv and stamp in solve, timeout=5.0)
+            client.spin_until(lambda s=stamp: s in recv and s in solve, timeout=5.0)
             if i >= args.warmup and stamp in recv:
                 lat.append(recv[stamp] - t_pub)
                 st.append(solve.get(stamp, float("nan")))
@@ -147,21 +152,24 @@ def latency(args: argparse.Namespace) -> dict[str, Any]:
 def logger(args: argparse.Namespace) -> dict[str, Any]:
     import tempfile
 
+    from diagnostic_msgs.msg import DiagnosticArray
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
-    from diagnostic_msgs.msg import DiagnosticArray
-    from std_msgs.msg import Float64MultiArray
     from trajectory_msgs.msg import JointTrajectory
 
     import msg_adapters as ma
+    from msg_adapters.topics import (
+        EGO_STATE_TOPIC,
+        LEAD_PREDICTION_TOPIC,
+        PLAN_TOPIC,
+        PLANNER_STATUS_TOPIC,
+        interface_qos,
+    )
 
     from ..core.config import OcpConfig
     from ..core.planners import make_planner
     from ..core.prediction import predict_lead
     from ..core.types import PlanningProblem
-    from msg_adapters.topics import (EGO_STATE_TOPIC, LEAD_PREDICTION_TOPIC, PLAN_TOPIC, PLANNER_STATUS_TOPIC,
-                                     interface_qos)
-
     from ._ros_client import RosClient
     from .launch import NodeGroup
 
@@ -254,7 +262,8 @@ def register_latency(a: argparse.ArgumentParser) -> None:
 
 def register_logger(b: argparse.ArgumentParser) -> None:
     """Options of ``bench logger`` (the mcap_logger's loss and throughput)."""
-    b.add_argument("--rate", type=float, default=1000.0, help="messages/s in total across 4 topics (default %(default)s)")
+    b.add_argument("--rate", type=float, default=1000.0,
+                   help="messages/s in total across 4 topics (default %(default)s)")
     b.add_argument("--duration", type=float, default=60.0, help="seconds of publishing (default %(default)s)")
     b.add_argument("--bag", default="", help="bag folder to write (default: a new temporary folder)")
     _common(b)

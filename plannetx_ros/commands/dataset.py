@@ -60,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"[{split}] {stats['samples']} samples in {Path(args.out) / split}: generated {stats['generated']} "
               f"now ({stats['skipped_shards']} shards resumed), tried {stats['tried']}, rejection rate "
               f"{100 * stats['rejection_rate']:.2f}% (crash unavoidable {stats['rejected_crash']}, infeasible "
-              f"start {stats['rejected_infeasible']}, solver failure {stats['rejected_fail']}), {stats['samples_per_s']:.0f} samples/s, "
+              f"start {stats['rejected_infeasible']}, solver failure {stats['rejected_fail']}), "
+              f"{stats['samples_per_s']:.0f} samples/s, "
               f"{time.perf_counter() - t0:.1f} s")
     return 0

@@ -23,12 +23,11 @@ def run(args: argparse.Namespace) -> int:
 
     import torch
 
+    from ..core.config import OcpConfig
     from ..core.learning import dataset as ds
     from ..core.learning.checkpoint import load_checkpoint
     from ..core.learning.evaluate import PAPER_TABLE1, evaluate_model
     from ..core.planners.learned import BACKENDS, shipped_checkpoint
-
-    from ..core.config import OcpConfig
 
     if args.limit < 0:
         raise ValueError(f"--limit must be >= 0, got {args.limit}")
@@ -62,7 +61,8 @@ def run(args: argparse.Namespace) -> int:
     for label, r in rows.items():
         pp = PAPER_TABLE1[r["backend"]]
         ptraj = "-" if pp["traj_mse"] is None else f"{pp['traj_mse']:.2f}"
-        print(f"{label:{width}s} {r['policy_mse']:11.3f} {r['traj_mse']:10.4f} | {pp['policy_mse']:12.2f} {ptraj:>10s} |"
+        print(f"{label:{width}s} {r['policy_mse']:11.3f} {r['traj_mse']:10.4f} | {pp['policy_mse']:12.2f} "
+              f"{ptraj:>10s} |"
               f" {r['traj_mse_s']:8.4f} {r['traj_mse_v']:8.4f} {r['traj_mse_a']:8.4f} {r['traj_mse_j']:8.4f}")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:

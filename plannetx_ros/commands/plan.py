@@ -16,7 +16,8 @@ def register(p: argparse.ArgumentParser) -> None:
                    help="speed limit v_max_1 until s_change, then v_max_2 (default: v_max, no change)")
     p.add_argument("--planner", default="mpc", help="backend (default mpc)")
     p.add_argument("--config", default=None, help="OcpConfig YAML (default params/ocp.yaml values)")
-    p.add_argument("--json", action="store_true", help="print strict JSON instead of a table (non-finite values as null)")
+    p.add_argument("--json", action="store_true",
+                   help="print strict JSON instead of a table (non-finite values as null)")
     p.set_defaults(func=run)
 
 

@@ -21,7 +21,8 @@ def descriptor(description: str, *, read_only: bool = False, float_range: Option
     """A ParameterDescriptor with description, optional range and read-only flag."""
     d = ParameterDescriptor(description=description, read_only=read_only, additional_constraints=constraints)
     if float_range is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=float(float_range[0]), to_value=float(float_range[1]), step=0.0)]
+        d.floating_point_range = [FloatingPointRange(from_value=float(float_range[0]), to_value=float(float_range[1]),
+                                                     step=0.0)]
     if int_range is not None:
         d.integer_range = [IntegerRange(from_value=int(int_range[0]), to_value=int(int_range[1]), step=1)]
     return d

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from pathlib import Path
 from typing import Any, Optional
 
 import rclpy
@@ -26,8 +25,17 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 import msg_adapters as ma
-from msg_adapters.topics import (CLOCK, CLOCK_TYPE, EGO_STATE_TOPIC, LEAD_PREDICTION_TOPIC, NAMESPACE,
-                                 SCENARIO_STATUS_TOPIC, SPEED_LIMIT_TOPIC, interface_qos, message_class)
+from msg_adapters.topics import (
+    CLOCK,
+    CLOCK_TYPE,
+    EGO_STATE_TOPIC,
+    LEAD_PREDICTION_TOPIC,
+    NAMESPACE,
+    SCENARIO_STATUS_TOPIC,
+    SPEED_LIMIT_TOPIC,
+    interface_qos,
+    message_class,
+)
 
 from ._common import descriptor
 

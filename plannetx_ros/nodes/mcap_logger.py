@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
-import json
 import signal
 import threading
 import time
@@ -35,9 +34,16 @@ from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
 
 import msg_adapters as ma
-from msg_adapters.topics import (DEFAULT_LOG_TOPICS, LOGGER_NODE, LOGGER_STATUS, NAMESPACE, PLANNER_STATUS_TOPIC,
-                                 TOPIC_TYPES, logger_status_qos, message_class)
-
+from msg_adapters.topics import (
+    DEFAULT_LOG_TOPICS,
+    LOGGER_NODE,
+    LOGGER_STATUS,
+    NAMESPACE,
+    PLANNER_STATUS_TOPIC,
+    TOPIC_TYPES,
+    logger_status_qos,
+    message_class,
+)
 from plannetx_ros.offline.bagfile import INTERFACE_QOS, BagWriter
 from plannetx_ros.offline.provenance import PROVENANCE_KEYS, custom_data_from
 

@@ -36,14 +36,26 @@ from trajectory_msgs.msg import JointTrajectory
 import msg_adapters as ma
 from msg_adapters.diagnostics import ERROR, WARN
 from msg_adapters.switch import BUILDING, REJECTED, switch_reason
-
+from msg_adapters.topics import (
+    CONTROLS,
+    EGO_STATE,
+    LEAD_PREDICTION,
+    NAMESPACE,
+    PLAN,
+    PLANNER_NODE,
+    PLANNER_STATUS,
+    SPEED_LIMIT,
+    interface_qos,
+)
 from plannetx_ros.core.planners import available_planners
-from plannetx_ros.core.runtime.planner import (MISSING_LEAD_POLICIES, STALE_LEAD_POLICIES, BackendPool, InputBuffer,
-                                           PlannerRuntimeConfig, braking_fallback)
-
-from msg_adapters.topics import (CONTROLS, EGO_STATE, LEAD_PREDICTION, NAMESPACE, PLAN, PLANNER_NODE, PLANNER_STATUS,
-                                 SPEED_LIMIT, interface_qos)
-
+from plannetx_ros.core.runtime.planner import (
+    MISSING_LEAD_POLICIES,
+    STALE_LEAD_POLICIES,
+    BackendPool,
+    InputBuffer,
+    PlannerRuntimeConfig,
+    braking_fallback,
+)
 from plannetx_ros.offline.provenance import planner_provenance
 
 from ._common import declare_ocp, descriptor, run_main
@@ -60,7 +72,8 @@ class PlannerNode(Node):
         self.cfg = declare_ocp(self)
         names = available_planners()
         d = self.declare_parameter
-        d("planner", "mpc", descriptor("active backend; switchable at runtime", constraints=f"one of: {', '.join(names)}"))
+        d("planner", "mpc", descriptor("active backend; switchable at runtime",
+                                       constraints=f"one of: {', '.join(names)}"))
         d("preload_planners", Parameter.Type.STRING_ARRAY,
           descriptor("backends built at start-up, in this order, before the node subscribes (empty = all registered)",
                      read_only=True))
@@ -113,7 +126,8 @@ class PlannerNode(Node):
         self._sync_timer.cancel()
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
-        self.get_logger().info(f"planner {self.runtime.planner!r} ready (horizon {self.cfg.horizon}, t_d {self.cfg.t_d} s); "
+        self.get_logger().info(f"planner {self.runtime.planner!r} ready (horizon {self.cfg.horizon}, "
+                               f"t_d {self.cfg.t_d} s); "
                                f"registered: {', '.join(names)}")
 
     # ------------------------------------------------------------------ parameters
@@ -131,8 +145,8 @@ class PlannerNode(Node):
                 # a probe: succeeds once the backend is built (building it in the background), switches nothing
                 try:
                     if not self.pool.ready(p.value):
-                        return SetParametersResult(successful=False,
-                                                   reason=switch_reason(BUILDING, f"planner {p.value!r} {BUILDING_TEXT}"))
+                        reason = switch_reason(BUILDING, f"planner {p.value!r} {BUILDING_TEXT}")
+                        return SetParametersResult(successful=False, reason=reason)
                 except ValueError as exc:
                     return SetParametersResult(successful=False, reason=switch_reason(REJECTED, str(exc)))
         changes = {p.name: p.value for p in params if p.name in _DYNAMIC}

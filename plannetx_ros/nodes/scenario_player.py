@@ -22,16 +22,24 @@ from trajectory_msgs.msg import JointTrajectory
 
 import msg_adapters as ma
 from msg_adapters.diagnostics import ERROR, OK, WARN
-
-from plannetx_ros.core.sim.closed_loop import COLLISION, ClosedLoopSim
+from msg_adapters.topics import (
+    CLOCK,
+    CONTROLS,
+    EGO_STATE,
+    LEAD_PREDICTION,
+    LOGGER_STATUS,
+    NAMESPACE,
+    PLAYER_NODE,
+    SCENARIO_STATUS,
+    SPEED_LIMIT,
+    interface_qos,
+    logger_status_qos,
+)
 from plannetx_ros.core.runtime.player import PLAYER_MODES, PlayerConfig, braking_control, control_at
 from plannetx_ros.core.scenarios import SCENARIO_KINDS
-
-from msg_adapters.topics import (CLOCK, CONTROLS, EGO_STATE, LEAD_PREDICTION, LOGGER_STATUS, NAMESPACE, PLAYER_NODE,
-                                 SCENARIO_STATUS, SPEED_LIMIT, interface_qos, logger_status_qos)
+from plannetx_ros.core.sim.closed_loop import COLLISION, ClosedLoopSim
 
 from ._common import declare_ocp, descriptor, run_main
-
 
 LOGGER_CONFIRM_S = 5.0  # wall s: the longest the player waits at its end for the logger to report its messages
 
@@ -47,9 +55,11 @@ class ScenarioPlayerNode(Node):
         d("scenario", "braking", descriptor("scenario kind, or '<kind>_<seed>'",
                                             constraints=f"one of: {', '.join(SCENARIO_KINDS)}", **ro))
         d("seed", 0, descriptor("scenario seed (ignored when the name carries one)", int_range=(0, 2 ** 31 - 1), **ro))
-        d("mode", "lockstep", descriptor("lockstep or realtime", constraints=f"one of: {', '.join(PLAYER_MODES)}", **ro))
+        d("mode", "lockstep", descriptor("lockstep or realtime", constraints=f"one of: {', '.join(PLAYER_MODES)}",
+                                         **ro))
         d("rate_hz", 0.0, descriptor("realtime tick rate (0 = 1/t_d)", float_range=(0.0, 1000.0), **ro))
-        d("plan_timeout_s", 1.0, descriptor("lockstep: wall time to wait for a plan per try", float_range=(0.001, 3600.0), **ro))
+        d("plan_timeout_s", 1.0, descriptor("lockstep: wall time to wait for a plan per try",
+                                            float_range=(0.001, 3600.0), **ro))
         d("plan_retries", 2, descriptor("lockstep: re-publications before the braking control is applied",
                                         int_range=(0, 1000), **ro))
         d("min_step_period_s", 0.0, descriptor("lockstep: minimum wall time per step (0 = as fast as plans come)",
@@ -240,7 +250,8 @@ class ScenarioPlayerNode(Node):
         self.finished = True
         self._finished_at = time.monotonic()
         s = self.sim.result().summary()
-        self.get_logger().info(f"scenario {self.scenario.name} done: {self.sim.n_steps} steps, collision={s['collision']}, "
+        self.get_logger().info(f"scenario {self.scenario.name} done: {self.sim.n_steps} steps, "
+                               f"collision={s['collision']}, "
                                f"min gap {s['min_gap_m']:.2f} m, timeouts {self.timeouts}")
 
     def done(self) -> bool:

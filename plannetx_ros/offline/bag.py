@@ -16,9 +16,15 @@ import numpy as np
 import yaml
 
 import msg_adapters as ma
-from msg_adapters.topics import (CONTROLS_TOPIC, EGO_STATE_TOPIC, LEAD_PREDICTION_TOPIC, PLAN_TOPIC,
-                                 PLANNER_STATUS_TOPIC, SCENARIO_STATUS_TOPIC, SPEED_LIMIT_TOPIC)
-
+from msg_adapters.topics import (
+    CONTROLS_TOPIC,
+    EGO_STATE_TOPIC,
+    LEAD_PREDICTION_TOPIC,
+    PLAN_TOPIC,
+    PLANNER_STATUS_TOPIC,
+    SCENARIO_STATUS_TOPIC,
+    SPEED_LIMIT_TOPIC,
+)
 from plannetx_ros.core.types import SpeedLimit
 
 from .bagfile import METADATA, check_bag

@@ -21,9 +21,16 @@ from typing import Any, Optional
 import numpy as np
 
 import msg_adapters as ma
-from msg_adapters.topics import (CONTROLS_TOPIC, DIAGNOSTIC_ARRAY, EGO_STATE_TOPIC, JOINT_TRAJECTORY,
-                                 LEAD_PREDICTION_TOPIC, PLAN_TOPIC, PLANNER_STATUS_TOPIC, SPEED_LIMIT_TOPIC)
-
+from msg_adapters.topics import (
+    CONTROLS_TOPIC,
+    DIAGNOSTIC_ARRAY,
+    EGO_STATE_TOPIC,
+    JOINT_TRAJECTORY,
+    LEAD_PREDICTION_TOPIC,
+    PLAN_TOPIC,
+    PLANNER_STATUS_TOPIC,
+    SPEED_LIMIT_TOPIC,
+)
 from plannetx_ros.core.config import OcpConfig
 from plannetx_ros.core.planners import available_planners, make_planner
 from plannetx_ros.core.runtime.planner import InputBuffer, PlannerRuntimeConfig, braking_fallback

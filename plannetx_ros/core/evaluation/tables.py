@@ -6,7 +6,7 @@ from typing import Any, Mapping, Optional, Sequence
 
 # The paper's Table 2 (PlanNetX, L4DC 2024): Avg ||Δs|| [m], ||Δv|| [m/s], ||Δa|| [m/s^2], policy and
 # planning time [ms] (95 % quantile, min over 20 repetitions); None = not reported ("-").
-PAPER_TABLE2: dict[str, dict[str, Optional[float]]] = {
+PAPER_TABLE2: dict[str, dict[str, Any]] = {   # "label": str, the figures: float or None
     "mpc": {"label": "MPC", "d_s": None, "d_v": None, "d_a": None, "policy_ms": 6.44, "planning_ms": 6.44},
     "bc": {"label": "BC", "d_s": 0.65, "d_v": 0.17, "d_a": 0.05, "policy_ms": 0.06, "planning_ms": None},
     "plannetx": {"label": "PlanNetX", "d_s": 0.24, "d_v": 0.05, "d_a": 0.04, "policy_ms": 0.10, "planning_ms": 2.62},

@@ -27,12 +27,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
-import math
 import os
-import time
-import zlib
 from pathlib import Path
-from typing import Any, Callable, Iterable, Optional
+from typing import Any, Callable, Optional
 
 import numpy as np
 

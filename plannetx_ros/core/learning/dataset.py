@@ -28,7 +28,7 @@ import os
 import time
 import zlib
 from pathlib import Path
-from typing import Callable, Iterable, Optional
+from typing import Callable, Optional
 
 import numpy as np
 

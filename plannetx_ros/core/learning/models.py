@@ -16,7 +16,7 @@ from torch import nn
 
 from ..config import OcpConfig
 from ..dynamics import box_limits, discrete_matrices
-from .normalize import (D_CHANGE_MAX, D_CHANGE_MIN, N_STAGE, control_scale, stage_normalizer)
+from .normalize import D_CHANGE_MAX, D_CHANGE_MIN, N_STAGE, control_scale, stage_normalizer
 
 MODEL_CLASSES = ("PlanNetX", "PlanNetXEnc", "BC")
 

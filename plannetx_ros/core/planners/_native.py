@@ -8,7 +8,8 @@ import logging
 import threading
 from pathlib import Path
 
-from ..native import NativeBuildError, library_path as _library_path, load_library
+from ..native import NativeBuildError, load_library
+from ..native import library_path as _library_path
 
 log = logging.getLogger(__name__)
 

@@ -326,5 +326,6 @@ class ConvexOcp:
         return ConvexResult(status=0 if ok else 2, X=X, U=U, objective=float(sol["f"]), penalty=self.rho,
                             objective_full=float(sol["f"]),
                             iterations=int(stats.get("iter_count", 0)), stationarity=float("nan"),
-                            primal_residual=float("nan"), max_zeta=float(Z.max(initial=0.0) if lead is not None else 0.0),
+                            primal_residual=float("nan"),
+                            max_zeta=float(Z.max(initial=0.0) if lead is not None else 0.0),
                             max_sigma=float(S.max(initial=0.0)))

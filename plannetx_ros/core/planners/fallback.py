@@ -17,7 +17,6 @@ from ..config import OcpConfig
 from ..dynamics import discrete_matrices
 from ..types import Plan, PlanningProblem, PlanStatus
 
-
 _STOP_STEPS = (3, 4, 5, 6)   # lengths tried for the exact stop (3 = the fewest a triple integrator needs)
 _NEAR_STOP = 3.0             # m/s: below this speed the exact stop is tried at every stage
 

@@ -70,8 +70,8 @@ class LearnedPlanner:
         import torch  # only learned backends import torch
 
         from ..learning.checkpoint import load_checkpoint
-        from ..learning.fast import fast_model
         from ..learning.dataset import problem_params
+        from ..learning.fast import fast_model
 
         path = Path(checkpoint) if checkpoint is not None else shipped_checkpoint(backend)
         if not path.exists():

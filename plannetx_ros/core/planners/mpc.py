@@ -401,7 +401,8 @@ class MpcPlanner:
                     continue
                 if lo == hi:
                     if r.objective_full < best_obj:
-                        best, k_best, best_obj = dataclasses.replace(r, objective=r.objective_full), lo, r.objective_full
+                        best = dataclasses.replace(r, objective=r.objective_full)
+                        k_best, best_obj = lo, r.objective_full
                     open_bounds.append(r.objective)
                     continue
                 mid = (lo + hi) // 2
@@ -471,7 +472,6 @@ class MpcPlanner:
     def _solve_native(self, problem: PlanningProblem, lead: Optional[np.ndarray]):
         """``_solve`` (global mode) in C, ``plx_bnb``: the same solves in the same order, without
         ~60 us of Python per convex solve."""
-        n = self.config.horizon
         v1, v2, sc, kind = self._limits(problem)
         vmax = self.config.v_max
         lim = (min(vmax, v1), min(vmax, max(v1, v2)), min(vmax, v2), 0.0 if kind == "none" else sc, _KIND[kind])

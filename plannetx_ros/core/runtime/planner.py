@@ -238,7 +238,8 @@ class InputBuffer:
             if age > rt.max_input_age_s:
                 state = "stale"
                 if rt.stale_lead_policy == "brake":
-                    reason = f"lead prediction stale ({age:.3f} s > max_input_age_s {rt.max_input_age_s:g}): braking plan"
+                    reason = (f"lead prediction stale ({age:.3f} s > max_input_age_s {rt.max_input_age_s:g}): "
+                              "braking plan")
                 elif rt.stale_lead_policy == "drop":
                     lead = None
             report.update(lead_input=state, lead_age_s=age)

@@ -71,7 +71,8 @@ class PlayerConfig:
         return parse_scenario(self.scenario, None, cfg)
 
 
-def control_at(controls: Optional[np.ndarray], plan_stamp_ns: Optional[int], now_ns: int, t_d: float) -> Optional[float]:
+def control_at(controls: Optional[np.ndarray], plan_stamp_ns: Optional[int], now_ns: int,
+               t_d: float) -> Optional[float]:
     """Control of a plan (U (N,), stamp) to apply at ``now_ns``: U[i] with i = round((now - stamp) / t_d),
     or None when there is no plan or it does not cover now."""
     if controls is None or plan_stamp_ns is None:

@@ -8,8 +8,17 @@ non-reactive traffic): :func:`load_commonroad` (:mod:`.commonroad`).
 from .commonroad import load_commonroad
 from .idm import IdmParams, idm_acceleration
 from .scenario import LANES, RecordedTrack, Scenario, TrafficCar
-from .synthetic import (ALL_KINDS, EXTRA_KINDS, SCENARIO_KINDS, SUITE_SHARES, builtin_suite, make_scenario, parse_scenario,
-                        suite_counts, synthetic_suite)
+from .synthetic import (
+                        ALL_KINDS,
+                        EXTRA_KINDS,
+                        SCENARIO_KINDS,
+                        SUITE_SHARES,
+                        builtin_suite,
+                        make_scenario,
+                        parse_scenario,
+                        suite_counts,
+                        synthetic_suite,
+)
 
 __all__ = ["LANES", "RecordedTrack", "IdmParams", "idm_acceleration", "SCENARIO_KINDS", "ALL_KINDS", "EXTRA_KINDS", "SUITE_SHARES", "Scenario", "TrafficCar", "builtin_suite",
            "make_scenario", "parse_scenario", "suite_counts", "synthetic_suite", "load_commonroad"]
