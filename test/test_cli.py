@@ -272,3 +272,25 @@ def test_cli_helpers_write_strict_json():
     assert _strict_json(dumps({"a": float("nan"), "b": np.array([1.0, np.inf]), 3: np.int64(2)})) == \
         {"a": None, "b": [1.0, None], "3": 2}
     assert jsonable((np.float32(0.5), np.bool_(True))) == [0.5, True]
+
+
+def _tagged_mpc(cfg):
+    """An expert factory (module level, so a dataset worker could unpickle it)."""
+    from plannetx_ros.core.planners import make_planner
+
+    return make_planner("mpc", cfg, warm_start=False, branching="bisect")   # same optima, other search
+
+
+def test_dataset_takes_its_expert_from_a_factory():
+    import numpy as np
+
+    from plannetx_ros.core.config import OcpConfig
+    from plannetx_ros.core.learning import dataset as ds
+
+    cfg = OcpConfig()
+    a = ds.solve_instances(cfg, 6, seed=5, expert=_tagged_mpc)
+    b = ds.solve_instances(cfg, 6, seed=5)   # default_expert: the same MPC
+    np.testing.assert_allclose(a.U, b.U, atol=1e-6)   # the same instances and optima
+    with pytest.raises(ValueError, match="unknown option"):
+        ds.solve_instances(cfg, 2, seed=5, expert=lambda c: __import__(
+            "plannetx_ros.core.planners", fromlist=["make_planner"]).make_planner("mpc", c, bogus=1))

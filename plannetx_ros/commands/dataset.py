@@ -40,8 +40,11 @@ def _bar(info: dict, split: str) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    import functools
+
     from ..core.config import OcpConfig
     from ..core.learning.dataset import DatasetConfig, generate
+    from ..core.planners import make_planner
 
     cfg = OcpConfig.from_yaml(args.ocp) if args.ocp else OcpConfig()
     sizes = {"train": args.train, "val": args.val, "test": args.test}
@@ -55,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
                              seed=args.seed, workers=args.workers, overspeed=args.overspeed,
                              widened=args.widened, slack_keep=args.slack_keep)
         t0 = time.perf_counter()
-        stats = generate(Path(args.out) / split, cfg, dcfg, progress=lambda i, s=split: _bar(i, s))
+        stats = generate(Path(args.out) / split, cfg, dcfg, progress=lambda i, s=split: _bar(i, s),
+                         expert=functools.partial(make_planner, "mpc", warm_start=False))
         print()
         print(f"[{split}] {stats['samples']} samples in {Path(args.out) / split}: generated {stats['generated']} "
               f"now ({stats['skipped_shards']} shards resumed), tried {stats['tried']}, rejection rate "

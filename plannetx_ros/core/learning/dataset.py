@@ -28,7 +28,7 @@ import os
 import time
 import zlib
 from pathlib import Path
-from typing import Callable, Optional
+from typing import Any, Callable, Optional
 
 import numpy as np
 
@@ -125,14 +125,24 @@ def problem_params(problem: PlanningProblem, cfg: OcpConfig) -> np.ndarray:
 NO_LEAD_GAP = 150.0  # m: where an absent lead is placed (the largest sampled gap; beyond the safety distance at v_max)
 
 
+# An expert factory: OcpConfig -> a planner (``plan(problem) -> Plan``) whose plans label the data.
+ExpertFactory = Callable[[OcpConfig], Any]
+
+
+def default_expert(cfg: OcpConfig) -> Any:
+    """The paper's expert, the registry's globally optimal MPC without warm start (each instance is
+    independent). The planner package is imported only here, when no factory is given."""
+    from ..planners import make_planner
+
+    return make_planner("mpc", cfg, warm_start=False)
+
+
 def _solve_shard(args: tuple) -> dict:
     """Generate shard ``index`` of a split (runs in a worker); returns its arrays and counters."""
-    cfg_dict, dcfg_dict, split_id, index = args
+    cfg_dict, dcfg_dict, split_id, index, expert = args
     cfg = OcpConfig.from_dict(cfg_dict)
     dcfg = DatasetConfig(**dcfg_dict)
-    from ..planners import make_planner  # local: a worker builds its own solver
-
-    mpc = make_planner("mpc", cfg, warm_start=False)
+    mpc = (expert or default_expert)(cfg)  # a worker builds its own solver
     rng = np.random.default_rng(np.random.SeedSequence(dcfg.seed, spawn_key=(split_id, index)))
     want = dcfg.shard_count(index)
     n = cfg.horizon
@@ -213,8 +223,11 @@ def _check_manifest(path: Path, want: dict) -> None:
 
 
 def generate(out_dir: str | Path, cfg: OcpConfig, dcfg: DatasetConfig,
-             progress: Optional[Callable[[dict], None]] = None) -> dict:
+             progress: Optional[Callable[[dict], None]] = None, expert: Optional[ExpertFactory] = None) -> dict:
     """Generate (or resume) one split into ``out_dir``; returns statistics.
+
+    ``expert``: the factory of the planner that labels the instances (picklable, e.g. a module-level
+    function, for ``workers > 1``); default :func:`default_expert`.
 
     ``progress`` is called after every shard with a dict (done, total, samples, tried, rate ...).
     Raises ValueError if ``out_dir`` holds a dataset of another OcpConfig or other options.
@@ -236,7 +249,7 @@ def generate(out_dir: str | Path, cfg: OcpConfig, dcfg: DatasetConfig,
     if skipped:
         log.info("%s: %d of %d shards already complete, resuming", out, skipped, dcfg.n_shards)
     split_id = SPLITS.index(dcfg.split)
-    jobs = [(cfg.to_dict(), dataclasses.asdict(dcfg), split_id, i) for i in todo]
+    jobs = [(cfg.to_dict(), dataclasses.asdict(dcfg), split_id, i, expert) for i in todo]
     stats = {"generated": 0, "tried": 0, "rejected_crash": 0, "rejected_fail": 0, "rejected_infeasible": 0}
     t0 = time.perf_counter()
 
@@ -372,10 +385,11 @@ def load(path: str | Path, cfg: Optional[OcpConfig] = None, limit: Optional[int]
                       ocp_config_hash=chash, identity=identity)
 
 
-def solve_instances(cfg: OcpConfig, n: int, seed: int) -> ExpertData:
-    """Solve ``n`` fresh accepted instances in memory (tests, quick checks); same filter as ``generate``."""
+def solve_instances(cfg: OcpConfig, n: int, seed: int, expert: Optional[ExpertFactory] = None) -> ExpertData:
+    """Solve ``n`` fresh accepted instances in memory (tests, quick checks); same filter and ``expert``
+    as ``generate``."""
     dcfg = DatasetConfig(split="test", n_samples=n, shard_size=n, seed=seed)
-    res = _solve_shard((cfg.to_dict(), dataclasses.asdict(dcfg), SPLITS.index("test"), 0))
+    res = _solve_shard((cfg.to_dict(), dataclasses.asdict(dcfg), SPLITS.index("test"), 0, expert))
     a = res["arrays"]
     return ExpertData(x0=a["x0"], P=a["P"], T=a["T"], X=a["X"], U=a["U"], max_slack=a["max_slack"],
                       ocp_config_hash=cfg.config_hash(),
