@@ -13,8 +13,11 @@
 #   aggregate --out data/dagger/d1_pol --policy plannetx --checkpoint runs/plannetx_dagger/best.pt --n-per-kind 60 --seed 300000 --beta 0 --rng-seed 3 --workers 2
 #   aggregate --out data/dagger/d1b_mix --policy plannetx --checkpoint runs/plannetx_dagger/best.pt --n-per-kind 60 --seed 400000 --beta 0.3 --rng-seed 4 --workers 2
 #   train --config configs/train/plannetx_round2.yaml
-#   # round 3: aggregation with the round-2 model, then this file (with the row term of the loss)
+#   # round 3: aggregation with the round-2 model, then fine-tuning with the row term of the loss
 #   aggregate --out data/dagger/d2_pol --policy plannetx --checkpoint runs/plannetx_dagger2/best.pt --n-per-kind 60 --seed 500000 --beta 0 --rng-seed 5 --workers 2
+#   train --config configs/train/plannetx_round3.yaml
+#   # round 4: aggregation with the round-3 model, then this file: all data once, a low learning rate
+#   aggregate --out data/dagger/d3_pol --policy plannetx --checkpoint runs/plannetx_dagger3/best.pt --n-per-kind 60 --seed 600000 --beta 0 --rng-seed 6 --workers 2
 #   train --config configs/train/plannetx.yaml --export plannetx_ros/models/plannetx.pt --overwrite
 #
 # Why: the starting point `configs/train/init/plannetx_paper_1450k.pt` (trained on 1.45 M instances
@@ -29,23 +32,22 @@
 # safety distance when following, the limit when cruising) breaks it by its own error half of the
 # time; the hinge with a small margin moves it to the feasible side, so its plans pass the check.
 train:
-  init_from: runs/plannetx_dagger2/best.pt
+  init_from: runs/plannetx_dagger3/best.pt
   model: plannetx
-  train_data: data/dagger/d2_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train
-  max_train: 200000
+  train_data: data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train
   val_data: data/paper/val,data/wide/val,data/dagger/val_pol
   test_data: data/wide/test
-  out: runs/plannetx_dagger3
+  out: runs/plannetx_dagger4
   width: 256
   depth: 3
   lookahead: [1, 2, 3, 4, 6, 8, 10, 13, 16, 20, 25, 30]
   project: true
-  lr: 0.00005
-  lr_final_factor: 0.02
+  lr: 0.00003
+  lr_final_factor: 0.03
   batch_size: 256
   epochs: 2
   w_violation: 1.0
-  seed: 2
+  seed: 3
   gamma: 0.98
   threads: 2
   ema: 0.999
