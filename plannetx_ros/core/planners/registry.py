@@ -67,3 +67,11 @@ register_planner("plannetx_lu", "plannetx_ros.core.planners.learned:make_plannet
 register_planner("plannetx_safe", "plannetx_ros.core.planners.safe:make_plannetx_safe",
                  "a learned planner (default plannetx) behind a safety filter: learned plan if it passes the "
                  "OCP's rows, else the MPC, else the braking plan (time-budgeted)")
+register_planner("plannetx_pruned", "plannetx_ros.core.planners.compressed:make_plannetx_pruned",
+                 "PlanNetX after l1-structured pruning (90 % of the policy removed, fine-tuned), fused native roll-out")
+register_planner("plannetx_int8", "plannetx_ros.core.planners.compressed:make_plannetx_int8",
+                 "PlanNetX with an INT8 statically quantized policy (torch quantized kernels)")
+register_planner("plannetx_fp16", "plannetx_ros.core.planners.compressed:make_plannetx_fp16",
+                 "PlanNetX with the policy's weights and activations in FP16 (torch)")
+register_planner("plannetx_onnx", "plannetx_ros.core.planners.compressed:make_plannetx_onnx",
+                 "PlanNetX's whole roll-out exported to ONNX, run by onnxruntime")

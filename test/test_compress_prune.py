@@ -1,0 +1,121 @@
+"""l1-structured pruning: the shrink is exact, the pruned model is really smaller, runs the same on
+the fused native path as in torch, and is a backend that refuses another OcpConfig."""
+from __future__ import annotations
+
+import copy
+import os
+
+import numpy as np
+import pytest
+import torch
+
+from plannetx_ros.core.config import OcpConfig
+from plannetx_ros.core.learning import dataset as ds
+from plannetx_ros.core.learning.checkpoint import load_checkpoint, make_payload, read_checkpoint, save_checkpoint
+from plannetx_ros.core.learning.models import PlanNetX
+from plannetx_ros.core.learning.structured_prune import (
+    PruneConfig,
+    param_count,
+    policy_linears,
+    policy_params,
+    prune_checkpoint,
+    prune_to_width,
+    width_for,
+    width_schedule,
+)
+from plannetx_ros.core.planners import make_planner
+from plannetx_ros.core.planners.compressed import shipped_artefact
+
+CFG = OcpConfig()
+
+
+@pytest.fixture(scope="module")
+def data() -> ds.ExpertData:
+    return ds.solve_instances(CFG, 48, seed=11)  # real MPC solves
+
+
+@pytest.fixture(scope="module")
+def source(tmp_path_factory) -> str:
+    torch.manual_seed(0)
+    model = PlanNetX(CFG, width=40, depth=3, lookahead=(1, 4)).eval()
+    path = tmp_path_factory.mktemp("src") / "plannetx.pt"
+    save_checkpoint(path, make_payload(model, "plannetx", CFG))
+    return str(path)
+
+
+def test_shrink_is_exact_and_layers_are_smaller(data):
+    torch.manual_seed(3)
+    model = PlanNetX(CFG, width=32, depth=3, lookahead=(2,)).eval()
+    masked = copy.deepcopy(model)
+    small = prune_to_width(masked, 12, CFG)  # masked now holds the pruned (zeroed) weights
+    shapes = [tuple(m.weight.shape) for m in policy_linears(small)]
+    assert shapes == [(12, policy_linears(model)[0].in_features), (12, 12), (12, 12), (1, 12)]
+    x0 = torch.as_tensor(data.x0[:8], dtype=torch.float32)
+    P = torch.as_tensor(data.P[:8], dtype=torch.float32)
+    with torch.inference_mode():
+        Xm, Um = masked(x0, P)
+        Xs, Us = small(x0, P)
+        Xo, _ = model(x0, P)
+    torch.testing.assert_close(Us, Um, rtol=1e-5, atol=1e-4)
+    torch.testing.assert_close(Xs, Xm, rtol=1e-5, atol=1e-4)
+    assert float((Xo - Xm).abs().max()) > 1e-3  # pruning did change the model
+    # the removed columns are the smallest-l1 ones of the layer that reads them
+    w = policy_linears(model)[1].weight.detach()
+    kept = torch.nonzero(policy_linears(masked)[1].weight.abs().sum(0) > 0).flatten()
+    dropped = sorted(set(range(32)) - set(kept.tolist()))
+    assert w[:, dropped].abs().sum(0).max() <= w[:, kept].abs().sum(0).min()
+
+
+def test_width_for_target_and_schedule():
+    n_in = 34
+    w = width_for(n_in, 3, int(0.1 * policy_params(n_in, 256, 3)))
+    assert policy_params(n_in, w, 3) <= 0.1 * policy_params(n_in, 256, 3) < policy_params(n_in, w + 1, 3)
+    sched = width_schedule(256, w, 5)
+    assert sched[-1] == w and all(a > b for a, b in zip([256] + sched, sched))
+
+
+def test_prune_checkpoint_end_to_end(tmp_path, source, data):
+    out = tmp_path / "pruned.pt"
+    pcfg = PruneConfig(target_removed=0.9, steps=2, epochs_per_step=1, final_epochs=1, batch_size=16, seed=0)
+    summary = prune_checkpoint(source, out, pcfg, train_data=data, val_data=data.subset(16))
+    src, _ = load_checkpoint(source, CFG)
+    pruned, meta = load_checkpoint(out, CFG)
+    assert param_count(pruned) <= 0.1 * param_count(src)
+    assert summary["removed_fraction"] >= 0.9
+    assert pruned.width < src.width and meta["model_args"]["width"] == pruned.width
+    assert meta["compression"]["method"] == "l1_structured" and (tmp_path / "pruned.json").exists()
+    assert out.stat().st_size < 0.5 * os.path.getsize(source)
+    # the backend: fused native roll-out == torch, finite plans, named as pruned
+    from plannetx_ros.core.sampling import sample_problem
+
+    rng = np.random.default_rng(4)
+    native = make_planner("plannetx_pruned", CFG, checkpoint=out)
+    ref = make_planner("plannetx_pruned", CFG, checkpoint=out, engine="torch")
+    for _ in range(10):
+        problem = sample_problem(rng, CFG)[0]
+        a, b = native.plan(problem), ref.plan(problem)
+        assert a.status.planner == "plannetx_pruned"
+        assert np.all(np.isfinite(a.states)) and np.all(np.isfinite(a.controls))
+        np.testing.assert_allclose(a.controls, b.controls, rtol=1e-4, atol=1e-3)
+        np.testing.assert_allclose(a.states, b.states, rtol=1e-4, atol=1e-3)
+    with pytest.raises(ValueError, match="OcpConfig hash"):
+        make_planner("plannetx_pruned", OcpConfig(w_s=0.4), checkpoint=out)
+    with pytest.raises(ValueError, match="not an l1-structured pruned"):
+        make_planner("plannetx_pruned", CFG, checkpoint=source)
+
+
+def test_prune_config_names_the_bad_field():
+    with pytest.raises(ValueError, match="target_removed"):
+        PruneConfig(target_removed=1.5)
+    with pytest.raises(ValueError, match="unknown field"):
+        PruneConfig.from_dict({"stepz": 3})
+
+
+def test_shipped_pruned_artefact_is_small():
+    path = shipped_artefact("plannetx_pruned")
+    if not path.exists():
+        pytest.skip(f"no shipped artefact at {path}")
+    meta = read_checkpoint(path)
+    comp = meta["compression"]
+    assert comp["removed_fraction"] >= 0.9 and comp["width"] < comp["source_width"]
+    assert path.stat().st_size < 5e6
