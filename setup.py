@@ -9,7 +9,8 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(include=["plannetx_ros", "plannetx_ros.*", "msg_adapters", "msg_adapters.*"]),
-    package_data={"plannetx_ros.core.planners": ["_ipm.c"], "plannetx_ros.core.learning": ["rollout.c"], "plannetx_ros": ["models/*.pt", "models/*.json", "models/*.onnx"]},
+    package_data={"plannetx_ros.core.planners": ["_ipm.c"], "plannetx_ros.core.learning": ["rollout.c"],
+                  "plannetx_ros": ["models/*.pt", "models/*.json", "models/*.onnx"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
