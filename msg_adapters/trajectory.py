@@ -56,10 +56,10 @@ def msg_stamp_ns(msg: Any) -> int:
 # ------------------------------------------------------------------------------------------ encode
 def state_to_msg(x: Sequence[float], stamp_ns: int, frame_id: str = DEFAULT_FRAME) -> JointTrajectory:
     """Ego state (4,) [s, v, a, j] -> JointTrajectory with one point at time_from_start 0."""
-    x = _check_finite("ego_state", np.asarray(x, dtype=np.float64).reshape(-1))
-    if x.shape != (4,):
-        raise ValueError(f"ego_state: expected 4 values [s, v, a, j], got {x.shape[0]}")
-    return _traj(JOINT, stamp_ns, frame_id, [_point(0, 1.0, x[0], x[1], x[2], x[3])])
+    arr = _check_finite("ego_state", np.asarray(x, dtype=np.float64).reshape(-1))
+    if arr.shape != (4,):
+        raise ValueError(f"ego_state: expected 4 values [s, v, a, j], got {arr.shape[0]}")
+    return _traj(JOINT, stamp_ns, frame_id, [_point(0, 1.0, arr[0], arr[1], arr[2], arr[3])])
 
 
 def lead_to_msg(lead: Optional[np.ndarray], stamp_ns: int, t_d: float,
@@ -114,7 +114,7 @@ def _field(what: str, k: int, point: Any, name: str, optional: bool = False) -> 
     n = 0 if values is None else len(values)
     if n == 0 and optional:
         return None
-    if n != 1:
+    if values is None or n != 1:
         raise ValueError(f"{what}: point {k} {name} must have exactly 1 value, got {n}")
     value = float(values[0])
     if not math.isfinite(value):

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import importlib.resources
 import logging
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 import torch
@@ -80,7 +80,7 @@ class NumpyEncoder:
 _C_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-ffp-contract=fast", "-fassociative-math", "-fno-signed-zeros",
             "-fno-trapping-math", "-fPIC", "-shared", "-std=c99")   # no -ffast-math: it links crtfastmath.o,
 # which sets flush-to-zero for the whole process
-_C_LIB = None
+_C_LIB: Any = None   # the loaded kernel, False once it failed to build, None before the first try
 
 
 def kernel_source() -> str:
@@ -162,19 +162,21 @@ class FastPlanNetX:
         n_f = fs.size
         w1f = w1[:, :n_f] * fs            # acts on raw features
         c1 = b1 + w1[:, :n_f] @ fo
-        self.w_z = w1[:, n_f:].T.astype(dtype) if isinstance(model, PlanNetXEnc) else None
-        self.encoder = NumpyEncoder(model) if isinstance(model, PlanNetXEnc) else None
+        self.w_z: Optional[np.ndarray] = w1[:, n_f:].T.astype(dtype) if isinstance(model, PlanNetXEnc) else None
+        self.encoder: Any = NumpyEncoder(model) if isinstance(model, PlanNetXEnc) else None
         # raw features: 0 v, 1 a, 2 j, 3 gap, 4 v_lead, 5 a_lead, 6 v1, 7 v2, 8 d_change, 9 t, then look-ahead pairs
         look_gap = [n_f - 2 * n_look + 2 * i for i in range(n_look)]
         look_v = [c + 1 for c in look_gap]
         # state part: [s, v, a, j, d_change]; s enters every gap with -1
         w_s = -(w1f[:, 3] + (w1f[:, look_gap].sum(axis=1) if n_look else 0.0))
-        self.w_x = np.stack([w_s, w1f[:, 0], w1f[:, 1], w1f[:, 2], w1f[:, 8]], axis=0).astype(dtype)  # (5, H)
+        # (5, H)
+        self.w_x: np.ndarray = np.stack([w_s, w1f[:, 0], w1f[:, 1], w1f[:, 2], w1f[:, 8]], axis=0).astype(dtype)
         # parameter part per stage: [s_lead, v_lead, a_lead, v1, v2, t, (s_lead_{k+m}, v_lead_{k+m})...]
         cols = [3, 4, 5, 6, 7, 9] + [c for pair in zip(look_gap, look_v) for c in pair]
         self.w_p = w1f[:, cols].T.astype(dtype)  # (F_p, H)
         self.c1 = c1.astype(dtype)
-        self.hidden = [(np.ascontiguousarray(w.astype(dtype)), b.astype(dtype)) for w, b in hidden]
+        self.hidden: list[tuple[np.ndarray, np.ndarray]] = [(np.ascontiguousarray(w.astype(dtype)), b.astype(dtype))
+                                                          for w, b in hidden]
         self.w_out = wo[0].astype(dtype)
         self.b_out = float(bo[0])
         self.u_scale = model.u_scale
@@ -189,7 +191,7 @@ class FastPlanNetX:
         self.project = bool(getattr(model, "project", False))
         self._box = np.concatenate(model.box) if self.project else None
         self.width = int(self.c1.size)
-        self._lib = _native() if (native and dtype == np.float32 and self.width <= 1024) else None
+        self._lib: Any = _native() if (native and dtype == np.float32 and self.width <= 1024) else None
         self._one_call = False
         if self._lib is not None:
             import ctypes
@@ -323,7 +325,8 @@ class FastBC:
         self.model = model.eval()
         self.n = model.horizon
         self.dtype = dtype
-        self.layers = [(np.ascontiguousarray(w.astype(dtype)), b.astype(dtype)) for w, b in linear_layers(model.net)]
+        self.layers: list[tuple[np.ndarray, np.ndarray]] = [(np.ascontiguousarray(w.astype(dtype)), b.astype(dtype))
+                                                          for w, b in linear_layers(model.net)]
         self.u_scale = model.u_scale
         sc, off = model.feat_scale.double().numpy(), model.feat_offset.double().numpy()
         self.ego = (sc[0:3], off[0:3])
@@ -337,7 +340,7 @@ class FastBC:
         lead = np.column_stack([P[:, 0] - x[0], P[:, 1:3]]) * self.lead[0] + self.lead[1]
         dch = min(max(P[0, 5] - x[0], D_CHANGE_MIN), D_CHANGE_MAX)
         lim = np.array([P[0, 3], P[0, 4], dch]) * self.lim[0] + self.lim[1]
-        f = np.concatenate([x[1:4] * self.ego[0] + self.ego[1], lead.ravel(), lim]).astype(self.dtype)
+        f: np.ndarray = np.concatenate([x[1:4] * self.ego[0] + self.ego[1], lead.ravel(), lim]).astype(self.dtype)
         h = f
         for i, (w, b) in enumerate(self.layers):
             h = w @ h
