@@ -233,6 +233,7 @@ class ConvexOcp:
             self._lead[:] = lead
         self.lim[:] = lim
         if prev is not None:
+            assert prev.warm is not None   # a warm source is a converged solve, never a cut-off one
             self.set_warm(prev.warm, prev.warm_flat)
         return self._lib.plx_bnb(self._p_ctx, self.n, self.max_iter, int(lead is not None), int(prev is not None),
                                  k_prev, root_cold, fail_k, out)
@@ -243,7 +244,7 @@ class ConvexOcp:
         nw = n * (1 + N_EXTRA + 2 * N_ROWS)
         sl = _META + nw + 7 * (n + 1)   # slot_len() in _ipm.c
         off = nw + slot * sl
-        seg = self._pool[off:off + sl].copy()
+        seg = self.pool()[off:off + sl].copy()
         X = seg[_META + nw:_META + nw + 4 * (n + 1)].reshape(n + 1, 4)
         return _result(seg[:_META], X, seg[_META:_META + nw], n, objective)
 

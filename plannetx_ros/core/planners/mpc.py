@@ -164,9 +164,9 @@ class MpcPlanner:
             return self._fallback(problem, t0, f"solver raised {type(exc).__name__}: {exc}")
         # a sum is finite only if every entry is (one reduction instead of two isfinite + all)
         if best is None or not best.ok or not math.isfinite(float(best.X.sum()) + float(best.U.sum())):
-            status = "no solution" if best is None else f"convex solve: {_status_text(best)}"
+            reason = "no solution" if best is None else f"convex solve: {_status_text(best)}"
             self._prev = None
-            return self._fallback(problem, t0, status, iters, n_solves)
+            return self._fallback(problem, t0, reason, iters, n_solves)
         X = best.X.copy()
         X[0] = problem.x0
         viol = self._true_violation(problem, X)
@@ -356,7 +356,8 @@ class MpcPlanner:
         # best-first branch-and-bound over K in [1, N+1]
         heap: list[tuple[float, int, int, int]] = [(-math.inf, 0, 1, n + 1)]
         open_bounds: list[float] = []   # lower bounds of crossing stages solved only at a reduced penalty
-        parents: dict[int, tuple] = {}  # node key -> (parent's result, its violation, its violation sums)
+        # node key -> (parent's result, its violation, its violation sums)
+        parents: dict[int, tuple[ConvexResult, float, np.ndarray]] = {}
         counter = 1
         if root_cold and k_prev is not None:
             # after a plan that had to violate hard rows the root relaxation is slow (cold: 12-20 IPM

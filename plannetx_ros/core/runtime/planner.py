@@ -248,6 +248,7 @@ class InputBuffer:
             report.update(speed_limit_input="missing", speed_limit_age_s=math.nan)
         else:
             age = now_s - self.limit_received_s
+            assert self.limit is not None   # set together with limit_received_s
             limit = self.limit
             report.update(speed_limit_input="stale" if age > rt.max_input_age_s else "ok", speed_limit_age_s=age)
         problem = PlanningProblem(x0, lead, limit)
