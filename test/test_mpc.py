@@ -100,6 +100,7 @@ def _hard_feasible_instances(n_change: int, n_plain: int, seed: int):
     return out[True] + out[False]
 
 
+@pytest.mark.slow   # the independent reference: Opti + IPOPT over every crossing stage
 @pytest.mark.parametrize("p", _hard_feasible_instances(6, 3, seed=7))
 def test_mpc_matches_independent_global_optimum(mpc, p):
     plan = mpc.plan(p)
@@ -200,6 +201,7 @@ def test_solver_failure_returns_safe_braking_plan():
     assert np.all(np.isfinite(plan.states))
 
 
+@pytest.mark.slow   # IPOPT solves
 def test_casadi_engine_agrees_with_ipm(mpc):
     ref = make_planner("mpc_casadi", CFG, warm_start=False)
     for p in _hard_feasible_instances(1, 1, seed=3):
@@ -238,6 +240,7 @@ def test_branching_rules_reach_the_same_optimum(mpc, branching):
         assert abs(a.status.objective - b.status.objective) <= 1e-7 * max(1.0, abs(a.status.objective))
 
 
+@pytest.mark.slow   # a fresh process planning with IPOPT
 def test_without_a_compiler_the_mpc_falls_back_to_casadi(tmp_path):
     """A fresh process with an empty cache ($PLANNETX_CACHE_DIR) and no compiler ($CC names none)."""
     import os
