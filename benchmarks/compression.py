@@ -51,6 +51,7 @@ def main() -> int:
 
     import torch
 
+    from plannetx_ros.commands._calib import describe, machine_speed
     from plannetx_ros.core.config import OcpConfig
     from plannetx_ros.core.learning import dataset as ds
     from plannetx_ros.core.learning.evaluate import evaluate_arrays
@@ -58,6 +59,8 @@ def main() -> int:
     from plannetx_ros.core.sampling import sample_problem
 
     torch.set_num_threads(1)
+    speed = machine_speed()
+    print(describe(speed), flush=True)
     cfg = OcpConfig()
     data = ds.load(args.test, cfg, limit=args.limit)
     rng = np.random.default_rng(args.seed)
@@ -97,7 +100,7 @@ def main() -> int:
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump({"test": data.identity, "instances": args.instances, "reps": args.reps, "rows": rows}, fh,
+            json.dump({"machine_speed": speed, "test": data.identity, "instances": args.instances, "reps": args.reps, "rows": rows}, fh,
                       indent=1)
     return 0
 

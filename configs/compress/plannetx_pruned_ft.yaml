@@ -1,11 +1,8 @@
 # Further fine-tuning of a pruned PlanNetX (the output of plannetx_pruned.yaml): the target is
 # relative to the original model's parameters (kept in the pruned checkpoint's compression record),
-# so this run removes nothing more and only fine-tunes (8 epochs at a lower rate, at most 40 min). The shipped
-# plannetx_pruned.pt is made by the two recipes in a row:
-#   plannetx-ros compress configs/compress/plannetx_pruned.yaml plannetx_ros/models/plannetx.pt \
-#       runs/compress/plannetx_pruned_step.pt
-#   plannetx-ros compress configs/compress/plannetx_pruned_ft.yaml runs/compress/plannetx_pruned_step.pt \
-#       plannetx_ros/models/plannetx_pruned.pt
+# so this run removes nothing more and only fine-tunes (8 epochs at a lower rate, at most 40 min):
+#   plannetx-ros compress configs/compress/plannetx_pruned_ft.yaml plannetx_ros/models/plannetx_pruned.pt \
+#       runs/compress/plannetx_pruned_ft.pt
 method: l1_structured
 prune:
   train_data: data/compress_ft/train
