@@ -100,8 +100,8 @@ def main() -> int:
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump({"machine_speed": speed, "test": data.identity, "instances": args.instances, "reps": args.reps, "rows": rows}, fh,
-                      indent=1)
+            json.dump({"machine_speed": speed, "test": data.identity, "instances": args.instances,
+                       "reps": args.reps, "rows": rows}, fh, indent=1)
     return 0
 
 
