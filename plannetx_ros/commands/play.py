@@ -18,7 +18,8 @@ def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--clock-hz", type=float, default=0.0, help="publish the playback time on /clock at this rate")
     p.add_argument("--wait-for-subscribers", type=int, default=0,
                    help="start once every played topic has this many subscriptions")
-    p.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    p.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")),
+                   help="ROS domain to publish into ($ROS_DOMAIN_ID or 0)")
     p.set_defaults(func=run)
 
 
