@@ -4,7 +4,8 @@ answer within its time budget (plus the braking plan's own time).
 
     .venv/bin/python benchmarks/chain_fuzz.py [--n 3000] [--budget 0.1] [--seed 0]
 
-Prints the stage counts, the wall time per plan (median, p95, max) and the worst accepted violation.
+Prints the stage counts, the wall time per plan (median, p95, max) and how many plans reported as a
+success break a row (core/constraints.py:check_plan; must be 0).
 """
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import time
 import numpy as np
 
 from plannetx_ros.core.config import OcpConfig
-from plannetx_ros.core.constraints import HARD_TOL, SLACK_TOL, check_plan
+from plannetx_ros.core.constraints import check_plan
 from plannetx_ros.core.planners import make_planner
 from plannetx_ros.core.prediction import predict_lead
 from plannetx_ros.core.types import PlanningProblem
@@ -43,7 +44,7 @@ def main() -> int:
     cfg = OcpConfig()
     chain = make_planner("plannetx_safe", cfg, budget_s=args.budget)
     rng = np.random.default_rng(args.seed)
-    times, stages, worst = [], {}, (0.0, 0.0)
+    times, stages, broken, accepted = [], {}, 0, 0
     for _ in range(args.n):
         p = extreme_problem(rng, cfg)
         t0 = time.perf_counter()
@@ -55,13 +56,12 @@ def main() -> int:
         if not (np.all(np.isfinite(plan.states)) and np.all(np.isfinite(plan.controls))):
             raise SystemExit("non-finite plan")
         if st.success:
-            c = check_plan(cfg, plan.states, p)
-            worst = (max(worst[0], c.max_hard), max(worst[1], c.max_slack))
+            accepted += 1
+            broken += not check_plan(cfg, plan.states, p).ok()
     t = np.array(times) * 1e3
     print(f"{args.n} extreme problems, budget {args.budget * 1e3:.0f} ms: stages {stages}")
     print(f"wall per plan: median {np.median(t):.2f} ms, p95 {np.percentile(t, 95):.2f} ms, max {t.max():.1f} ms")
-    print(f"accepted plans (success=True): worst hard-row violation {worst[0]:.2e} (tol {HARD_TOL}), "
-          f"worst safety slack {worst[1]:.2e} m (tol {SLACK_TOL})")
+    print(f"plans with success=True: {accepted}, of which break a row beyond its tolerance: {broken}")
     return 0
 
 
