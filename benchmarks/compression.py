@@ -19,23 +19,11 @@ import numpy as np
 
 
 def _params(planner) -> int:
-    """Policy parameters of a learned backend (for plannetx_onnx: of the policy in its metadata)."""
-    import torch
-
-    model = planner.model
-    if isinstance(model, torch.nn.Module):
-        total = 0
-        for t in model.policy.state_dict().values():
-            if isinstance(t, torch.Tensor) and t.dim() > 0:
-                total += t.numel()
-            elif isinstance(t, tuple):  # packed weights of a quantized Linear
-                total += sum(x.numel() for x in t if isinstance(x, torch.Tensor))
-        return int(total)
+    """Parameters of the backend's policy MLP (weights and biases), from its model arguments."""
     from plannetx_ros.core.learning.structured_prune import policy_params
 
-    meta = planner.meta  # the ONNX file's metadata: the same policy as its source checkpoint
-    args = meta["model_args"]
-    return policy_params(len(meta["features"]), int(args["width"]), int(args["depth"]))
+    args = planner.meta["model_args"]
+    return policy_params(10 + 2 * len(args["lookahead"]), int(args["width"]), int(args["depth"]))
 
 
 def main() -> int:
