@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # Commands with a real run in this file ...
 REAL_RUN_HERE = {"demo", "demo-nodes", "plan", "planners", "dataset", "train", "evaluate", "bench", "bench-planners",
-                 "bench-ros", "launch", "swap", "bag-info"}
+                 "bench-ros", "launch", "swap", "bag-info", "play", "compress"}
 # Any other command needs a real run in another test file, which names it as a quoted argument.
 
 
@@ -221,6 +221,8 @@ def test_bench_logger_then_bag_info(tmp_path, ros_env):
     info = _run(["bag-info", str(bag), "--json"])
     assert info.returncode == 0, info.stderr
     assert _strict_json(info.stdout)["messages"] == 100
+    played = _run(["play", str(bag), "--rate", "10", "--domain-id", ros_env["ROS_DOMAIN_ID"]], env=ros_env)
+    assert played.returncode == 0 and "played 50 messages" in played.stdout + played.stderr, played.stderr[-2000:]
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"not a bag")
     _one_line_error(_run(["bag-info", str(junk)]), "bag-info")
@@ -234,6 +236,14 @@ def test_bench_ros_latency_old_and_new_spelling(tmp_path, ros_env):
                             ros_env["ROS_DOMAIN_ID"], "--json", str(out)], env=ros_env)
         assert proc.returncode == 0, proc.stderr[-2000:]
         assert _strict_json(out.read_text())["brake"]["n"] == 3
+
+
+def test_compress_fp16_recipe(tmp_path):
+    out = tmp_path / "plannetx_fp16.pt"
+    proc = _run(["compress", str(ROOT / "configs" / "compress" / "plannetx_fp16.yaml"),
+                 str(ROOT / "plannetx_ros" / "models" / "plannetx.pt"), str(out)], timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert out.exists() and out.with_suffix(".json").exists()
 
 
 # --------------------------------------------------------------------------------- launch and swap
