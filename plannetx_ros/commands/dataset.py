@@ -38,9 +38,8 @@ def _bar(info: dict, split: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     import functools
+    from pathlib import Path
 
     from ..core.config import OcpConfig
     from ..core.learning.dataset import DatasetConfig, generate
