@@ -217,7 +217,7 @@ class McapLoggerNode(Node):
         except Exception:  # noqa: BLE001 - a foreign status is recorded, just not read
             return
         backend = values.get("backend")
-        if not backend or backend in self._provenance:
+        if not backend or backend in self._provenance or values.get("event") != "plan":
             return
         self._provenance[backend] = {k: values[k] for k in PROVENANCE_KEYS if k in values}
         with self._lock:

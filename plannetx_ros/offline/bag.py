@@ -124,26 +124,35 @@ def bag_info(path: str | Path) -> BagInfo:
 
 
 def _switches(path: Path) -> tuple[list[tuple[int, str]], list[str]]:
+    """Switches [(stamp ns, 'old->new')] and the backend of every plan. A ``switch`` event carries no
+    scenario stamp, so it is dated by the first plan after it (where it landed), else by the last plan
+    before it; without switch events, the backend changes between consecutive plans are the switches."""
     backends: list[str] = []
-    events: list[tuple[int, str]] = []
+    events: list[list] = []  # [stamp or None, text]
     derived: list[tuple[int, str]] = []
     prev = None
+    last_stamp = 0
     for _, t, msg in read_messages(path, [PLANNER_STATUS_TOPIC]):
         try:
             values, stamp = ma.msg_to_status(msg)
         except ValueError:
             continue
         if values.get("event") == "switch":
-            events.append((stamp or t, values.get("last_switch", "?")))
+            events.append([None, values.get("last_switch", "?")])
             continue
         if values.get("event") != "plan":
             continue
+        for e in events:
+            if e[0] is None:
+                e[0] = stamp
+        last_stamp = stamp
         b = values.get("backend", "")
         backends.append(b)
         if prev is not None and b != prev:
             derived.append((stamp, f"{prev}->{b}"))
         prev = b
-    return (events or derived), backends
+    switches = [(last_stamp if s is None else s, w) for s, w in events]
+    return (switches or derived), backends
 
 
 # ---------------------------------------------------------------------------------------- runs

@@ -360,10 +360,31 @@ def mcap_files(path: Path) -> list[Path]:
     return sorted((p for p in path.glob("*.mcap") if p.is_file()), key=key)
 
 
+_CHECKED: dict[tuple, Path] = {}
+
+
+def _state(path: Path) -> tuple:
+    """What a check depends on: the path and the size and mtime of each of its files."""
+    files = [path] if path.is_file() else sorted(p for p in path.iterdir() if p.is_file())
+    return (str(path.resolve()),) + tuple((p.name, p.stat().st_size, p.stat().st_mtime_ns) for p in files)
+
+
 def check_bag(path: str | Path) -> Path:
     """``path`` if it is a readable bag (a rosbag2 folder with metadata.yaml, or a bare complete .mcap
-    file); else ValueError saying in one line what is wrong and what to do."""
+    file); else ValueError saying in one line what is wrong and what to do. Every MCAP file is read
+    through once (chunk CRCs checked); the verdict is cached until a file of the bag changes."""
     path = Path(path)
+    if path.exists():
+        key = _state(path)
+        if key in _CHECKED:
+            return path
+        _check_bag(path)
+        _CHECKED[key] = path
+        return path
+    return _check_bag(path)
+
+
+def _check_bag(path: Path) -> Path:
     if not path.exists():
         raise ValueError(f"{path} does not exist")
     if path.is_file():
