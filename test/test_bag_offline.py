@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -296,3 +297,24 @@ def test_compare_numbers_match_a_hand_computation(tmp_path):
         assert (out / f).stat().st_size > 0
     md = (out / "report.md").read_text()
     assert "| a | b | 4 | 1.000 |" in md
+
+
+def test_launch_finds_its_params_in_a_colcon_install_and_refuses_to_start_without(tmp_path, monkeypatch):
+    from plannetx_ros.commands import launch
+
+    monkeypatch.delenv("PLANNETX_PARAMS_DIR", raising=False)
+    monkeypatch.setattr(launch, "__file__", str(tmp_path / "nowhere" / "plannetx_ros" / "commands" / "launch.py"))
+    monkeypatch.setattr(launch.sys, "prefix", str(tmp_path / "pyprefix"))
+    install = tmp_path / "install" / "plannetx_ros"  # colcon's layout: <install>/<pkg>/share/...
+    (install / "share" / "ament_index" / "resource_index" / "packages").mkdir(parents=True)
+    (install / "share" / "ament_index" / "resource_index" / "packages" / "plannetx_ros").write_text("")
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(install))
+    with pytest.raises(ValueError, match="no params folder with ocp.yaml found"):
+        launch.params_dir()
+    params = install / "share" / "plannetx_ros" / "params"
+    params.mkdir(parents=True)
+    (params / "ocp.yaml").write_text("{}\n")
+    assert launch.params_dir() == params
+    out = subprocess.run(CLI + ["launch", "--no-logger"], capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "PLANNETX_PARAMS_DIR": str(tmp_path / "empty")})
+    assert out.returncode == 2 and "holds no ocp.yaml" in out.stderr and "Traceback" not in out.stderr

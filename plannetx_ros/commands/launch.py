@@ -37,7 +37,7 @@ def params_dir() -> Path:
         from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
         try:
-            tried.append(Path(get_package_share_directory("plannetx_ros")) / "params")
+            tried.append(Path(get_package_share_directory("plannetx_ros", print_warning=False)) / "params")
         except (PackageNotFoundError, OSError, ValueError):
             pass
     except ImportError:
