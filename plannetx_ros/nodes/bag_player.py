@@ -161,6 +161,11 @@ class BagPlayerNode(Node):
             return True
         return False
 
+    @property
+    def started(self) -> bool:
+        """True once playback began (the subscribers were there or the wait timed out)."""
+        return self._wall0 is not None
+
     def playback_ns(self, now: float) -> int:
         """The bag time being played at monotonic wall time ``now``."""
         return self.t_start_ns + int((now - (self._wall0 or now)) * self.config.rate * 1e9)
