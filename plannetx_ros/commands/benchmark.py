@@ -170,9 +170,16 @@ def run(args: argparse.Namespace) -> int:
     from ..core.evaluation.runner import _clean
 
     speed = machine_speed()
+    total = wall
+    if (out / "results.json").is_file():  # an earlier pass over the same settings (a resume): add its time
+        try:
+            prev = json.loads((out / "results.json").read_text(encoding="utf-8"))
+            total += float(prev.get("wall_time_total_s") or 0.0)
+        except (OSError, ValueError, AttributeError):
+            pass
     results = _clean({
         MARKER: FORMAT, "settings": settings, "execution": mode, "jobs": len(jobs), "jobs_run": ran,
-        "wall_time_s": wall, "machine_speed": speed, "timing": timing,
+        "wall_time_s": wall, "wall_time_total_s": total, "machine_speed": speed, "timing": timing,
         "closed_loop_plan_time": {p: timing_stats(t) for p, t in times.items()},
         "aggregate": agg, "runs": rows,
     })

@@ -116,6 +116,7 @@ def render(results: Mapping[str, Any]) -> str:
     if results.get("machine_speed"):
         m = results["machine_speed"]
         out += [f"Machine speed reference: python loop {m['python_loop_ms']:.0f} ms, 256x256 float32 matvec "
-                f"{m['matvec_us']:.1f} us. Wall time {results.get('wall_time_s', 0):.0f} s "
-                f"({results.get('execution', '')}).", ""]
+                f"{m['matvec_us']:.1f} us. Wall time {results.get('wall_time_s', 0):.0f} s for "
+                f"{results.get('jobs_run', 0)} runs ({results.get('execution', '')}); all passes "
+                f"{results.get('wall_time_total_s', results.get('wall_time_s', 0)):.0f} s.", ""]
     return "\n".join(out)
