@@ -152,7 +152,7 @@ def write_split(out_dir: str | Path, arrays: dict[str, np.ndarray], cfg: OcpConf
                 "n_samples": n, "shard_size": acfg.shard_size, "aggregate": dataclasses.asdict(acfg),
                 "policy": source, "ocp_config": cfg.to_dict(), "ocp_config_hash": cfg.config_hash()}
     for i, lo in enumerate(range(0, n, acfg.shard_size)):
-        part = {k: (v if k == "T" else v[lo:lo + acfg.shard_size]) for k, v in arrays.items()}
+        part: dict[str, Any] = {k: (v if k == "T" else v[lo:lo + acfg.shard_size]) for k, v in arrays.items()}
         part["ocp_config_hash"] = np.array(cfg.config_hash())
         tmp = out / f".shard_{i:05d}.tmp.npz"
         np.savez_compressed(tmp, **part)

@@ -146,7 +146,7 @@ def _solve_shard(args: tuple) -> dict:
     rng = np.random.default_rng(np.random.SeedSequence(dcfg.seed, spawn_key=(split_id, index)))
     want = dcfg.shard_count(index)
     n = cfg.horizon
-    out = {k: [] for k in SHARD_KEYS}
+    out: dict[str, list] = {k: [] for k in SHARD_KEYS}
     tried = rejected_crash = rejected_fail = rejected_infeasible = 0
     t0 = time.perf_counter()
     while len(out["x0"]) < want:
@@ -344,13 +344,13 @@ def load(path: str | Path, cfg: Optional[OcpConfig] = None, limit: Optional[int]
     is given and has another hash.
     """
     if isinstance(path, str) and "," in path:
-        parts = [load(p.strip(), cfg) for p in path.split(",") if p.strip()]
-        if len({d.ocp_config_hash for d in parts}) > 1:
+        datas = [load(p.strip(), cfg) for p in path.split(",") if p.strip()]
+        if len({d.ocp_config_hash for d in datas}) > 1:
             raise ValueError(f"{path}: the folders were made for different OcpConfigs")
-        cat = {k: np.concatenate([getattr(d, k) for d in parts])[:limit] for k in ("x0", "P", "X", "U", "max_slack")}
-        identity = {"parts": [d.identity for d in parts], "n": int(cat["x0"].shape[0]),
-                    "ocp_config_hash": parts[0].ocp_config_hash}
-        return ExpertData(T=parts[0].T, ocp_config_hash=parts[0].ocp_config_hash, identity=identity, **cat)
+        cat = {k: np.concatenate([getattr(d, k) for d in datas])[:limit] for k in ("x0", "P", "X", "U", "max_slack")}
+        identity = {"parts": [d.identity for d in datas], "n": int(cat["x0"].shape[0]),
+                    "ocp_config_hash": datas[0].ocp_config_hash}
+        return ExpertData(T=datas[0].T, ocp_config_hash=datas[0].ocp_config_hash, identity=identity, **cat)
     folder = Path(path)
     mpath = folder / "manifest.json"
     if not mpath.exists():
@@ -378,6 +378,7 @@ def load(path: str | Path, cfg: Optional[OcpConfig] = None, limit: Optional[int]
             total += z["x0"].shape[0]
         if limit is not None and total >= limit:
             break
+    assert T is not None  # shards is non-empty, so the loop read at least one
     arr = {k: np.concatenate(v)[:limit] for k, v in parts.items()}
     identity = {"path": str(folder.resolve()), "split": man.get("split"), "seed": man.get("seed"),
                 "ocp_config_hash": chash, "n": int(arr["x0"].shape[0]), "crc32_U": f"{crc:08x}"}

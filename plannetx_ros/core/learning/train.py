@@ -47,7 +47,12 @@ class TrainConfig:
     model: backend name; width/depth: policy MLP; emb/heads/layers: encoder (plannetx_enc);
     lr: Adam learning rate, cosine-annealed to lr * lr_final_factor over ``epochs``;
     batch_size; epochs; seed; max_train/max_val: use at most that many instances (0 = all);
-    lookahead: PlanNetX look-ahead stage offsets (empty = the paper's stage-wise input); gamma: loss discount; threads: torch threads; time_budget_s: stop after this wall time (0 = none); w_violation: weight of the row term of the loss (``RowPenalty``: the learned plan's violations of the safety distance, the speed limit and v >= 0 beyond the expert's, with small margins; 0 = the paper's L^x alone; validation and model selection use L^x alone); stop_after: stop after this many epochs of the ``epochs``-long schedule (0 = all: a DAgger round that hands its model to the next collection);
+    lookahead: PlanNetX look-ahead stage offsets (empty = the paper's stage-wise input); gamma: loss discount;
+    threads: torch threads; time_budget_s: stop after this wall time (0 = none); w_violation: weight of the
+    row term of the loss (``RowPenalty``: the learned plan's violations of the safety distance, the speed limit
+    and v >= 0 beyond the expert's, with small margins; 0 = the paper's L^x alone; validation and model
+    selection use L^x alone); stop_after: stop after this many epochs of the ``epochs``-long schedule (0 = all:
+    a DAgger round that hands its model to the next collection);
     init_from: checkpoint whose weights initialise the model (fine-tuning; same class and arguments,
     except ``project``, which changes no weight; a PlanNetX checkpoint may also start a PlanNetXEnc
     of the same width, depth and look-ahead: see ``init_enc_from_policy``);
@@ -134,7 +139,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.sampling must be one of {SAMPLINGS}, got {self.sampling!r}")
         if isinstance(self.sampling_mix, bool) or not isinstance(self.sampling_mix, (int, float)) \
                 or not 0 < self.sampling_mix <= 1:
-            raise ValueError(f"TrainConfig.sampling_mix must be in (0, 1] (the uniform share), got {self.sampling_mix!r}")
+            raise ValueError(
+                f"TrainConfig.sampling_mix must be in (0, 1] (the uniform share), got {self.sampling_mix!r}")
 
     @classmethod
     def from_yaml(cls, path: str | Path, **overrides: Any) -> "TrainConfig":
@@ -372,6 +378,7 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
             if weight is None:
                 loss = loss_fn(tcfg.model, model, x0[idx], P[idx], X[idx], U[idx], tcfg.gamma, rows=rows)
             else:
+                assert score is not None  # weight is set only together with score (sampling == "loss")
                 per = loss_fn(tcfg.model, model, x0[idx], P[idx], X[idx], U[idx], tcfg.gamma, reduce=False, rows=rows)
                 score[idx] = per.detach()
                 loss = (per * weight[idx]).mean()

@@ -84,7 +84,7 @@ def braking_plan(cfg: OcpConfig, x0: np.ndarray, a_fallback: float = -3.0) -> tu
     must never reverse.
     """
     a_d, b_d = discrete_matrices(cfg.t_d)
-    n, h = cfg.horizon, cfg.t_d
+    n = cfg.horizon
     a_fb = max(a_fallback, cfg.a_min)
     x = np.array(x0, dtype=np.float64)
     states = np.empty((n + 1, 4))

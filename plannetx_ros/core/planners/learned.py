@@ -18,8 +18,9 @@ than ``HARD_TOL`` (the speed limit: ``SPEED_LIMIT_TOL``) or the safety distance 
 and by how much; ``status.max_slack`` is the largest safety-distance violation [m],
 ``status.max_violation`` the largest hard-row violation [SI units]. The plan is still returned:
 wrap the model in ``plannetx_safe`` for a plan that never breaks them. Problems are planned in their
-canonical form (:mod:`plannetx_ros.core.canonical`). Checkpoints trained with ``project`` clamp every control so that the jerk box always holds
-(and the acceleration box whenever the jerk box allows: see ``dynamics.project_control``).
+canonical form (:mod:`plannetx_ros.core.canonical`). Checkpoints trained with ``project`` clamp every control
+so that the jerk box always holds (and the acceleration box whenever the jerk box allows: see
+``dynamics.project_control``).
 """
 from __future__ import annotations
 

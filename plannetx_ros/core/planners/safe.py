@@ -80,7 +80,8 @@ class _MpcWorker:
         return self._busy
 
     def submit(self, problem: PlanningProblem) -> tuple[threading.Event, list]:
-        done, box = threading.Event(), []
+        done = threading.Event()
+        box: list = []  # receives the Plan, or the exception the MPC raised
         with self._lock:
             self._busy = True
             self._job = (problem, done, box)

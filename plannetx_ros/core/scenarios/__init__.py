@@ -20,5 +20,6 @@ from .synthetic import (
                         synthetic_suite,
 )
 
-__all__ = ["LANES", "RecordedTrack", "IdmParams", "idm_acceleration", "SCENARIO_KINDS", "ALL_KINDS", "EXTRA_KINDS", "SUITE_SHARES", "Scenario", "TrafficCar", "builtin_suite",
-           "make_scenario", "parse_scenario", "suite_counts", "synthetic_suite", "load_commonroad"]
+__all__ = ["LANES", "RecordedTrack", "IdmParams", "idm_acceleration", "SCENARIO_KINDS", "ALL_KINDS", "EXTRA_KINDS",
+           "SUITE_SHARES", "Scenario", "TrafficCar", "builtin_suite", "make_scenario", "parse_scenario", "suite_counts",
+           "synthetic_suite", "load_commonroad"]

@@ -33,8 +33,8 @@ name), with ``commonroad-io`` and turns each into one scenario:
   recorded lane change into or out of the ego lane (a cut-in or cut-out) changes the lead. A car
   whose recording ends while it is in the ego lane (it left the recorded area, which ends before the
   road does) continues at its last speed (a = 0) until the scenario ends, so that it does not vanish
-  in front of the ego. The traffic does not react to the ego: a recorded follower can drive into the ego's rear when the ego
-  drives slower than the recorded vehicle did (the benchmark classifies such collisions separately).
+  in front of the ego. The traffic does not react to the ego: a recorded follower can drive into the ego's rear
+  when the ego drives slower than the recorded vehicle did (the benchmark classifies such collisions separately).
 - **Speed limit.** From the ``MAX_SPEED`` traffic signs of the ego-lane lanelets (in 2018b files the
   lanelets' ``speedLimit``, which commonroad-io turns into such signs). A sign applies from its
   position projected onto the path (the start of its lanelet when it has none or it lies outside the
@@ -140,7 +140,8 @@ def _polyline_headings(xy: np.ndarray) -> np.ndarray:
     return np.arctan2(d[:, 1], d[:, 0])
 
 
-def _wrap(angle: np.ndarray) -> np.ndarray:
+def _wrap(angle: float | np.ndarray) -> np.ndarray:
+    """Angles [rad] wrapped into [-pi, pi), elementwise."""
     return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
 
 
@@ -255,7 +256,8 @@ def _choose(lanelets: _Lanelets, current: int, options: Sequence[int], forward: 
     if len(options) == 1:
         return options[0]
     if forward and ego_xy is not None and len(ego_xy):
-        counts = [int(np.sum(shapely.contains_xy(lanelets.polygon[o], ego_xy[:, 0], ego_xy[:, 1]))) for o in options]
+        counts = [int(np.sum(shapely.contains_xy(lanelets.polygon[o], ego_xy[:, 0], ego_xy[:, 1])))
+                  for o in options]
         if max(counts) > 0 and counts.count(max(counts)) == 1:
             return options[int(np.argmax(counts))]
     if forward:
@@ -271,7 +273,8 @@ def _start_lanelet(lanelets: _Lanelets, x: float, y: float, heading: float, wher
     candidates = lanelets.containing(x, y)
     if not candidates:  # just off the road (recording noise): the nearest centre line close by
         point = shapely.Point(x, y)
-        dist = {lid: shapely.distance(shapely.LineString(c), point) for lid, c in lanelets.centre.items() if len(c) >= 2}
+        dist = {lid: shapely.distance(shapely.LineString(c), point)
+                for lid, c in lanelets.centre.items() if len(c) >= 2}
         candidates = [lid for lid, d in dist.items() if d <= _START_SEARCH_M]
         if not candidates:
             raise ValueError(f"{where}: the ego's start ({x:.2f}, {y:.2f}) lies on no lanelet "
@@ -314,7 +317,8 @@ def _number(value: Any) -> float:
     if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
         return float(value)
     start, end = getattr(value, "start", None), getattr(value, "end", None)
-    if isinstance(start, (int, float, np.integer, np.floating)) and isinstance(end, (int, float, np.integer, np.floating)):
+    number = (int, float, np.integer, np.floating)
+    if isinstance(start, number) and isinstance(end, number):
         return 0.5 * (float(start) + float(end))
     return math.nan
 
@@ -504,7 +508,8 @@ def _check_args(cfg: Optional[OcpConfig], ego_id: Optional[int], default_speed_l
     if default_speed_limit is not None:
         if (isinstance(default_speed_limit, bool) or not isinstance(default_speed_limit, (int, float, np.floating))
                 or not math.isfinite(default_speed_limit) or default_speed_limit <= 0):
-            raise ValueError(f"default_speed_limit must be a finite number > 0 [m/s] or None, got {default_speed_limit!r}")
+            raise ValueError(
+                f"default_speed_limit must be a finite number > 0 [m/s] or None, got {default_speed_limit!r}")
     return cfg
 
 
