@@ -17,7 +17,8 @@ setup(
         ("share/" + package_name + "/params", glob("params/*.yaml")),   # node and OCP parameters only
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
     ],
-    install_requires=["setuptools", "numpy", "pyyaml", "casadi", "rosbags>=0.11"],  # rosbags: the planner node's provenance and every bag reader
+    # rosbags: the planner node's provenance and every bag reader
+    install_requires=["setuptools", "numpy", "pyyaml", "casadi", "rosbags>=0.11"],
     zip_safe=False,
     maintainer="plannetx_ros developers",
     maintainer_email="dev@plannetx.invalid",

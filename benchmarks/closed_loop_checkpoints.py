@@ -53,8 +53,9 @@ def main() -> int:
               f"collision events {every[:, 4].sum():.0f} non-success {every[:, 5].mean():.2f}")
         for kind, v in rows.items():
             v = np.array(v)
-            print(f"   {kind:18s} n={len(v):3d} ds {v[:, 0].mean():.3f} dv {v[:, 1].mean():.3f} da {v[:, 2].mean():.3f} "
-                  f"v=0 stops {v[:, 3].sum():.0f} collision events {v[:, 4].sum():.0f} non-success {v[:, 5].mean():.2f}")
+            print(f"   {kind:18s} n={len(v):3d} ds {v[:, 0].mean():.3f} dv {v[:, 1].mean():.3f} "
+                  f"da {v[:, 2].mean():.3f} v=0 stops {v[:, 3].sum():.0f} collision events {v[:, 4].sum():.0f} "
+                  f"non-success {v[:, 5].mean():.2f}")
     return 0
 
 

@@ -51,7 +51,8 @@ def main() -> None:
     cut = np.abs(np.diff(np.diff(d.P[:, :, 0], axis=1), axis=1)).max(axis=1) > 3.0
     for name, m in [("no change, no cut-in", ~change & ~cut), ("limit change", change), ("  drop", drop),
                     ("  rise", rise), ("cut-in", cut)]:
-        print(f"{name:22s} share {m.mean():6.3f}  mean MSE {inst[m].mean():.5f}  share of error {inst[m].sum() / inst.sum():.3f}")
+        print(f"{name:22s} share {m.mean():6.3f}  mean MSE {inst[m].mean():.5f}  "
+              f"share of error {inst[m].sum() / inst.sum():.3f}")
     q = np.sort(inst)[::-1]
     c = np.cumsum(q) / q.sum()
     print("share of the error in the worst " + ", ".join(f"{f:g}: {c[max(int(f * len(q)), 1) - 1]:.2f}"

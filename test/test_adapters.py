@@ -64,7 +64,8 @@ def test_lead_on_another_time_grid_is_interpolated():
 
 def test_plan_round_trip_matches_the_planner_output():
     lead = predict_lead(50.0, 15.0, 0.0, N, TD, CFG.t_acc)
-    plan = make_planner("brake", CFG).plan(PlanningProblem(np.array([0.0, 20.0, 0.0, 0.0]), lead, (30.0, 30.0, math.inf)))
+    plan = make_planner("brake", CFG).plan(PlanningProblem(np.array([0.0, 20.0, 0.0, 0.0]), lead,
+                                                           (30.0, 30.0, math.inf)))
     traj, ctrl = ma.plan_to_msgs(plan, 123, TD)
     assert len(traj.points) == N + 1 and len(ctrl.points) == N and ctrl.joint_names == ["snap"]
     X, s1 = ma.msg_to_plan_states(traj)
@@ -201,7 +202,7 @@ def test_plan_cdr_buffer_bytes_are_the_plan_messages():
     mpc = make_planner("mpc", cfg)
     buf = ma.PlanCdrBuffer(cfg.horizon, cfg.t_d, "road")
     rng = np.random.default_rng(9)
-    for k in range(6):
+    for _ in range(6):
         plan = mpc.plan(sample_problem(rng, cfg)[0])
         stamp = int(rng.integers(0, 2 ** 50))
         want = ma.plan_to_msgs(plan, stamp, cfg.t_d)

@@ -69,8 +69,8 @@ def test_aggregate_command_and_training_on_it(tmp_path):
     assert main(["aggregate", "--out", str(out), "--n-per-kind", "1"]) == 2   # refuses an existing folder
     from plannetx_ros.core.learning.train import TrainConfig, train
 
-    res = train(TrainConfig(model="plannetx", width=16, depth=1, epochs=3, stop_after=1, w_violation=1.0, out=str(tmp_path / "run"),
-                            train_data=f"{out},{out}", val_data=str(out)), CFG)
+    res = train(TrainConfig(model="plannetx", width=16, depth=1, epochs=3, stop_after=1, w_violation=1.0,
+                            out=str(tmp_path / "run"), train_data=f"{out},{out}", val_data=str(out)), CFG)
     assert res["best_epoch"] == 1 and np.isfinite(res["best_val_loss"])
     lines = (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()
     assert len(lines) == 1   # stop_after ends the run after one epoch of the 3-epoch schedule

@@ -38,11 +38,13 @@ def test_logger_killed_mid_run_leaves_a_complete_readable_bag(sig, domain_id, ro
     latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     client.node.create_subscription(DiagnosticArray, "/plannetx/mcap_logger/status",
-                                    lambda m: logger_status.update(ma.msg_to_status(m, ma.LOGGER_STATUS_NAME)[0]), latched)
+                                    lambda m: logger_status.update(ma.msg_to_status(m, ma.LOGGER_STATUS_NAME)[0]),
+                                    latched)
     pub = client.node.create_publisher(JointTrajectory, "/plannetx/scenario/ego_state", interface_qos(1000))
     sent = 0
     try:
-        proc = group.start("mcap_logger", {"output": str(bag), "topics": ["scenario/ego_state"], "status_period_s": 0.1})
+        proc = group.start("mcap_logger",
+                           {"output": str(bag), "topics": ["scenario/ego_state"], "status_period_s": 0.1})
         assert client.spin_until(lambda: logger_status.get("connected") == "1", timeout=60.0)
         while int(logger_status.get("received", 0)) < 100:  # keep publishing while the logger is killed
             pub.publish(ma.state_to_msg([float(sent), 10.0, 0.0, 0.0], sent))
@@ -75,8 +77,8 @@ def test_same_lockstep_scenario_twice_gives_identical_plans_in_the_bags(domain_i
         bag = tmp_path / f"run{i}"
         # determinism is defined without lockstep timeouts: a loaded machine must not trigger a
         # re-publication (which adds an ego_state message), so the per-try wait is generous
-        rcs = run_loop(domain_id, "cut_in_2", 0, "mpc", bag, preload=["mpc"], log_dir=tmp_path / f"logs{i}", timeout=120.0,
-                       extra={"scenario_player": {"plan_timeout_s": 30.0}})
+        rcs = run_loop(domain_id, "cut_in_2", 0, "mpc", bag, preload=["mpc"], log_dir=tmp_path / f"logs{i}",
+                       timeout=120.0, extra={"scenario_player": {"plan_timeout_s": 30.0}})
         assert all(rc == 0 for rc in rcs.values()), rcs
         runs.append({t: [raw for topic, raw, _ in _read(bag, [t])] for t in topics})
     for t in topics:

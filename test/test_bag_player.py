@@ -98,4 +98,5 @@ def test_bag_player_console_script_rejects_bad_input_in_one_line(tmp_path, ros_e
         args = [x for p in params for x in ("-p", p)]
         out = subprocess.run([sys.executable, "-m", "plannetx_ros.nodes.bag_player", "--ros-args", *args],
                              env=ros_env, capture_output=True, text=True, timeout=120)
-        assert out.returncode == 2 and "invalid configuration" in out.stderr and "Traceback" not in out.stderr, out.stderr
+        assert out.returncode == 2 and "invalid configuration" in out.stderr and "Traceback" not in out.stderr, \
+            out.stderr

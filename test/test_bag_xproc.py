@@ -49,7 +49,8 @@ def test_sigkill_mid_run_then_reindex_recovers_everything_flushed(domain_id, ros
     client = RosClient(domain_id, "pub")
     st: dict = {}
     client.node.create_subscription(DiagnosticArray, LOGGER_STATUS_TOPIC,
-                                    lambda m: st.update(ma.msg_to_status(m, ma.LOGGER_STATUS_NAME)[0]), logger_status_qos())
+                                    lambda m: st.update(ma.msg_to_status(m, ma.LOGGER_STATUS_NAME)[0]),
+                                    logger_status_qos())
     pub = client.node.create_publisher(JointTrajectory, EGO_STATE_TOPIC, interface_qos(1000))
     sent = 0
     try:
@@ -151,7 +152,8 @@ def test_swap_with_all_backends_preloaded_lands_within_a_step_and_is_counted(dom
         n_plans = lambda: sum(1 for s in plans if s.get("event") == "plan")  # noqa: E731
         assert client.spin_until(lambda: n_plans() >= 5, timeout=240.0), "no plans arrived"
         n_before = n_plans()
-        ok, why = client.set_planner("brake", timeout=60.0)  # what `plannetx-ros swap` sends (tested in test_nodes_xproc)
+        # what `plannetx-ros swap` sends (tested in test_nodes_xproc)
+        ok, why = client.set_planner("brake", timeout=60.0)
         n_after = n_plans()
         assert ok, why
         assert client.spin_until(lambda: player.poll() is not None, timeout=120.0)

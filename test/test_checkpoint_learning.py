@@ -20,7 +20,8 @@ def test_round_trip_and_metadata(tmp_path, backend, make, rng):
     torch.manual_seed(0)
     model = make().eval()
     path = save_checkpoint(tmp_path / f"{backend}.pt", make_payload(
-        model, backend, CFG, dataset={"train": {"n": 3}}, train_config={"lr": 1e-3}, metrics={"val": {"traj_mse": 1.0}}))
+        model, backend, CFG, dataset={"train": {"n": 3}}, train_config={"lr": 1e-3},
+        metrics={"val": {"traj_mse": 1.0}}))
     loaded, meta = load_checkpoint(path, CFG)
     x0 = torch.tensor(np.array([[0.0, 20.0, 0.5, -0.2]]), dtype=torch.float32)
     P = torch.tensor(np.tile([50.0, 15.0, 0.0, 30.0, 30.0, np.inf], (CFG.horizon + 1, 1))[None], dtype=torch.float32)

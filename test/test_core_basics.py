@@ -109,7 +109,8 @@ def test_core_imports_without_ros():
             "    if '.learning' in m.name or m.name.endswith('learned'):\n"
             "        continue\n"
             "    importlib.import_module(m.name)\n"
-            "bad = [n for n in sys.modules if n.split('.')[0] in ('rclpy', 'rosbags', 'mcap', 'mcap_ros2') or n.endswith('_msgs')]\n"
+            "bad = [n for n in sys.modules\n"
+            "       if n.split('.')[0] in ('rclpy', 'rosbags', 'mcap', 'mcap_ros2') or n.endswith('_msgs')]\n"
             "print(bad); sys.exit(1 if bad else 0)\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert proc.returncode == 0, proc.stdout + proc.stderr

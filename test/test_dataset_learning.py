@@ -10,7 +10,8 @@ from plannetx_ros.core.sampling import is_crash_free
 
 
 def _gen(path, n=24, seed=3, shard=8, cfg=None):
-    return ds.generate(path, cfg or OcpConfig(), ds.DatasetConfig(split="train", n_samples=n, shard_size=shard, seed=seed))
+    return ds.generate(path, cfg or OcpConfig(),
+                       ds.DatasetConfig(split="train", n_samples=n, shard_size=shard, seed=seed))
 
 
 def test_generate_deterministic_fields_and_filter(tmp_path):

@@ -97,8 +97,8 @@ def test_shipped_checkpoint_error_close_to_benchmarks(backend, fresh):
     # 150 fresh instances vs the full test set: errors are heavy-tailed, so allow a factor 3 (+ slack)
     assert got[key] <= 3.0 * test[key] + 0.02, (backend, got[key], test[key])
     # the numpy planner path reproduces the torch model
-    X, U = planner.plan(PlanningProblem(x0=fresh.x0[0], lead=fresh.P[0, :, :3],
-                                        speed_limit=_limit(fresh.P[0]))).states, None
+    X = planner.plan(PlanningProblem(x0=fresh.x0[0], lead=fresh.P[0, :, :3],
+                                     speed_limit=_limit(fresh.P[0]))).states
     assert np.all(np.isfinite(X))
 
 

@@ -45,7 +45,8 @@ class Harness:
         self.plans, self.controls, self.status = [], [], []
         self.node.create_subscription(JointTrajectory, "planner/plan", self.plans.append, q)
         self.node.create_subscription(JointTrajectory, "planner/controls", self.controls.append, q)
-        self.node.create_subscription(DiagnosticArray, "planner/status", lambda m: self.status.append(ma.msg_to_status(m)), q)
+        self.node.create_subscription(DiagnosticArray, "planner/status",
+                                      lambda m: self.status.append(ma.msg_to_status(m)), q)
         self.pub_ego = self.node.create_publisher(JointTrajectory, "scenario/ego_state", q)
         self.pub_lead = self.node.create_publisher(JointTrajectory, "scenario/lead_prediction", q)
         self.pub_limit = self.node.create_publisher(Float64MultiArray, "scenario/speed_limit", q)
@@ -57,7 +58,8 @@ class Harness:
             self.ex.spin_once(timeout_sec=0.05)
 
     def connected(self, planner_node):
-        self.spin_until(lambda: self.pub_ego.get_subscription_count() >= 1 and self.pub_lead.get_subscription_count() >= 1
+        self.spin_until(lambda: self.pub_ego.get_subscription_count() >= 1
+                        and self.pub_lead.get_subscription_count() >= 1
                         and self.pub_limit.get_subscription_count() >= 1
                         and planner_node.pub_plan.get_subscription_count() >= 1
                         and planner_node.pub_status.get_subscription_count() >= 1)
@@ -198,7 +200,8 @@ def test_player_reports_plan_timeouts_and_finishes_without_a_planner(ros_ctx):
     h = Harness(ros_ctx, player)
     status = []
     h.node.create_subscription(DiagnosticArray, "scenario/status",
-                               lambda m: status.append(ma.msg_to_status(m, ma.PLAYER_STATUS_NAME)[0]), interface_qos(100))
+                               lambda m: status.append(ma.msg_to_status(m, ma.PLAYER_STATUS_NAME)[0]),
+                               interface_qos(100))
     try:
         h.spin_until(lambda: player.finished, timeout=60.0)
         n = player.sim.n_steps

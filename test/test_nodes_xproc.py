@@ -51,7 +51,8 @@ def test_three_processes_lockstep_swap_from_another_process_and_bag(domain_id, r
             "/plannetx/planner/status") >= 1, timeout=60.0), "tester did not discover the planner"
         player = group.start("scenario_player", {"scenario": "speed_limit_down_0", "exit_on_done": True,
                                                  "wait_for_subscribers": 2, "wait_for_logger": True,
-                                                 "min_step_period_s": 0.25})  # room for the swap process to start, even on a loaded machine
+                                                 # room for the swap process to start, even on a loaded machine
+                                                 "min_step_period_s": 0.25})
         assert client.spin_until(lambda: len(plans) >= 5, timeout=60.0), "no plans arrived"
         n_before = len([s for s in status if s.get("event") == "plan"])
         swap = subprocess.Popen(CLI + ["swap", "brake", "--domain-id", str(domain_id)], env=ros_env,
@@ -105,7 +106,7 @@ def test_latency_floor_relay_answers_each_ego_state_with_its_stamp(domain_id, ro
             # tester's subscriptions (discovery runs both ways; seen under load), and a reply then is lost
             for _attempt in range(20):
                 pub.publish(ma.state_to_msg(np.array([0.0, 10.0, 0.0, 0.0]), st))
-                if client.spin_until(lambda: st in plans and st in status, timeout=1.0):
+                if client.spin_until(lambda st=st: st in plans and st in status, timeout=1.0):
                     break
             assert st in plans and st in status, f"no answer to stamp {st}"
         assert all(len(plans[st].points) == 31 for st in stamps)

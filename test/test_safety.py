@@ -9,7 +9,7 @@ import pytest
 
 from plannetx_ros.core.canonical import canonical_problem
 from plannetx_ros.core.config import OcpConfig
-from plannetx_ros.core.constraints import HARD_TOL, ROWS, SLACK_TOL, SPEED_LIMIT_TOL, check_plan, safety_distance
+from plannetx_ros.core.constraints import ROWS, SLACK_TOL, SPEED_LIMIT_TOL, check_plan, safety_distance
 from plannetx_ros.core.dynamics import rollout
 from plannetx_ros.core.planners import make_planner
 from plannetx_ros.core.planners.fallback import braking_plan

@@ -11,9 +11,18 @@ import pytest
 
 from plannetx_ros.core.config import OcpConfig
 from plannetx_ros.core.constraints import safety_distance
-from plannetx_ros.core.scenarios import (SCENARIO_KINDS, IdmParams, builtin_suite, idm_acceleration, make_scenario,
-                                         parse_scenario)
-from plannetx_ros.core.scenarios import ALL_KINDS, EXTRA_KINDS, suite_counts, synthetic_suite
+from plannetx_ros.core.scenarios import (
+    ALL_KINDS,
+    EXTRA_KINDS,
+    SCENARIO_KINDS,
+    IdmParams,
+    builtin_suite,
+    idm_acceleration,
+    make_scenario,
+    parse_scenario,
+    suite_counts,
+    synthetic_suite,
+)
 from plannetx_ros.core.scenarios.synthetic import suite_accepts
 from plannetx_ros.core.sim import ClosedLoopSim
 
@@ -114,8 +123,8 @@ def _canon(x):
 
 # sha256 of the canonical form of seeds 0..19: the built-in generators must not change (other tests, the
 # demos and recorded bags depend on them).
-BUILTIN_DIGESTS = {"braking": "b0c655b5d8df238e", "speed_limit_down": "1d87c0ce48029c22", "speed_limit_up": "b6b8124a645bdb4d",
-                   "cut_in": "c8ccd692391fc1fc"}
+BUILTIN_DIGESTS = {"braking": "b0c655b5d8df238e", "speed_limit_down": "1d87c0ce48029c22",
+                   "speed_limit_up": "b6b8124a645bdb4d", "cut_in": "c8ccd692391fc1fc"}
 
 
 def _digest(kind):

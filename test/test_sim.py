@@ -127,7 +127,8 @@ def test_input_buffer_policies():
     buf.set_limit(SpeedLimit(25.0, 25.0), received_s=0.0)
     assert buf.ready_for(0) and not buf.ready_for(1)
     d = buf.decide(x0, int(0.2e9), now_s=0.1)
-    assert d.report["lead_input"] == "ok" and d.problem.lead is not None and d.report["lead_age_s"] == pytest.approx(0.2)
+    assert d.report["lead_input"] == "ok" and d.problem.lead is not None
+    assert d.report["lead_age_s"] == pytest.approx(0.2)
     d = buf.decide(x0, int(2e9), now_s=0.1)  # lead 2 s old > 0.5 s
     assert d.problem is None and "stale" in d.reason and d.report["lead_input"] == "stale"
     buf.runtime = PlannerRuntimeConfig(stale_lead_policy="drop")
