@@ -72,3 +72,18 @@ def test_sampler_options_are_part_of_the_identity(tmp_path):
     with pytest.raises(ValueError, match="overspeed"):
         ds.generate(tmp_path / "f", OcpConfig(), ds.DatasetConfig(split="train", n_samples=8, shard_size=8, seed=3,
                                                                   overspeed=True))
+
+
+@pytest.mark.slow
+def test_dataset_on_ray_equals_serial(tmp_path):
+    """`dataset --ray`: the shards solved as Ray tasks (local instance, 2 CPUs) are the serial ones."""
+    pytest.importorskip("ray", reason="ray is the optional extra (requirements-test.txt installs it)")
+    from plannetx_ros.cli import main
+
+    common = ["dataset", "--train", "24", "--splits", "train", "--shard-size", "8", "--seed", "4"]
+    assert main([*common, "--out", str(tmp_path / "serial")]) == 0
+    assert main([*common, "--out", str(tmp_path / "ray"), "--ray", "--workers", "2"]) == 0
+    a, b = ds.load(tmp_path / "serial" / "train"), ds.load(tmp_path / "ray" / "train")
+    assert len(a) == len(b) == 24
+    for key in ("x0", "P", "X", "U"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key))

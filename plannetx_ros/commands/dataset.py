@@ -15,7 +15,10 @@ def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--splits", default="train,val,test", help="comma-separated splits to generate")
     p.add_argument("--shard-size", type=int, default=2000, help="instances per shard (resume granularity)")
     p.add_argument("--seed", type=int, default=0, help="base seed (each split and shard derives its own)")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--workers", type=int, default=1, help="worker processes, or Ray CPUs with --ray (default 1)")
+    p.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                   help="solve the shards as Ray tasks: a local instance with --workers CPUs, or the cluster at "
+                        "ADDRESS (optional extra: pip install 'plannetx_ros[ray]'); the data are the same")
     p.add_argument("--widened", action="store_true",
                    help="the widened distribution: limits down to 3 m/s, standstill and following leads, cut-outs, "
                         "second cut-ins (core/sampling.py); default: the paper's")
@@ -58,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
                              widened=args.widened, slack_keep=args.slack_keep)
         t0 = time.perf_counter()
         stats = generate(Path(args.out) / split, cfg, dcfg, progress=lambda i, s=split: _bar(i, s),
-                         expert=functools.partial(make_planner, "mpc", warm_start=False))
+                         expert=functools.partial(make_planner, "mpc", warm_start=False), ray_address=args.ray)
         print()
         print(f"[{split}] {stats['samples']} samples in {Path(args.out) / split}: generated {stats['generated']} "
               f"now ({stats['skipped_shards']} shards resumed), tried {stats['tried']}, rejection rate "

@@ -223,11 +223,14 @@ def _check_manifest(path: Path, want: dict) -> None:
 
 
 def generate(out_dir: str | Path, cfg: OcpConfig, dcfg: DatasetConfig,
-             progress: Optional[Callable[[dict], None]] = None, expert: Optional[ExpertFactory] = None) -> dict:
+             progress: Optional[Callable[[dict], None]] = None, expert: Optional[ExpertFactory] = None,
+             ray_address: Optional[str] = None) -> dict:
     """Generate (or resume) one split into ``out_dir``; returns statistics.
 
     ``expert``: the factory of the planner that labels the instances (picklable, e.g. a module-level
-    function, for ``workers > 1``); default :func:`default_expert`.
+    function, for ``workers > 1``); default :func:`default_expert`. ``ray_address``: solve the shards
+    as Ray tasks, on a local instance with ``dcfg.workers`` CPUs ('local') or on the cluster at that
+    address; a shard depends only on (seed, split, index, OcpConfig), so the data are the same.
 
     ``progress`` is called after every shard with a dict (done, total, samples, tried, rate ...).
     Raises ValueError if ``out_dir`` holds a dataset of another OcpConfig or other options.
@@ -276,7 +279,10 @@ def generate(out_dir: str | Path, cfg: OcpConfig, dcfg: DatasetConfig,
         stats_done[0] += 1
 
     stats_done = [0]
-    if dcfg.workers == 1 or len(jobs) <= 1:
+    if ray_address is not None:
+        for res in _ray_shards(jobs, dcfg.workers, ray_address):
+            _store(res)
+    elif dcfg.workers == 1 or len(jobs) <= 1:
         for job in jobs:
             _store(_solve_shard(job))
     else:
@@ -292,6 +298,33 @@ def generate(out_dir: str | Path, cfg: OcpConfig, dcfg: DatasetConfig,
             "rejection_rate": 1.0 - stats["generated"] / max(stats["tried"], 1),
             "samples_per_s": stats["generated"] / max(wall, 1e-9), "wall_s": wall,
             "shards": dcfg.n_shards, "skipped_shards": skipped}
+
+
+RAY_HINT = "Ray is an optional extra: pip install 'plannetx_ros[ray]' (or pip install ray==2.48.0)"
+
+
+def _ray_shards(jobs: list, workers: int, address: str):
+    """Yield the results of ``_solve_shard`` over ``jobs`` computed as Ray tasks, as they finish."""
+    try:
+        import ray
+    except ImportError:
+        raise ValueError(f"--ray: {RAY_HINT}") from None
+    started = False
+    if not ray.is_initialized():
+        if address == "local":
+            ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(address=address, log_to_driver=False)
+        started = True
+    try:
+        task = ray.remote(num_cpus=1)(_solve_shard)
+        pending = [task.remote(job) for job in jobs]
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(done[0])
+    finally:
+        if started:
+            ray.shutdown()
 
 
 def _shard_complete(out: Path, index: int, count: int, cfg: OcpConfig) -> bool:
