@@ -68,7 +68,8 @@ def _load_scenarios(args, cfg):
 
 def _settings(args, cfg, scenarios, label, planners) -> dict:
     ident = hashlib.sha256(json.dumps(
-        [[s.name, s.kind, s.duration_s, list(s.ego_x0), s.source, len(s.cars)] for s in scenarios]).encode()).hexdigest()
+        [[s.name, s.kind, s.duration_s, list(s.ego_x0), s.source, len(s.cars)] for s in scenarios]
+    ).encode()).hexdigest()
     return {"suite": label, "scenarios": len(scenarios), "scenario_hash": ident[:16], "planners": planners,
             "reference": args.reference, "ocp_config_hash": cfg.config_hash(), "limit": args.limit}
 
@@ -88,7 +89,8 @@ def _prepare_out(out: Path, settings: dict) -> bool:
         if old.get(MARKER) != FORMAT or old.get("settings") != settings:
             diff = sorted(k for k in set(settings) | set(old.get("settings", {}))
                           if settings.get(k) != old.get("settings", {}).get(k))
-            raise ValueError(f"--out {out}: holds a benchmark of other settings (differs in {', '.join(diff) or 'format'}); "
+            raise ValueError(f"--out {out}: holds a benchmark of other settings "
+                             f"(differs in {', '.join(diff) or 'format'}); "
                              f"use another --out (nothing was overwritten)")
         return True
     out.mkdir(parents=True, exist_ok=True)
@@ -102,7 +104,8 @@ def run(args: argparse.Namespace) -> int:
 
     for name in ("workers", "limit", "n", "seed", "timing_reps", "timing_instances", "worst"):
         if getattr(args, name) < 0 or (name in ("workers", "n", "timing_instances") and getattr(args, name) < 1):
-            raise ValueError(f"--{name.replace('_', '-')} must be {'>= 1' if name in ('workers', 'n', 'timing_instances') else '>= 0'}, "
+            bound = '>= 1' if name in ('workers', 'n', 'timing_instances') else '>= 0'
+            raise ValueError(f"--{name.replace('_', '-')} must be {bound}, "
                              f"got {getattr(args, name)}")
     planners = [p.strip() for p in args.planners.split(",") if p.strip()]
     valid = available_planners()

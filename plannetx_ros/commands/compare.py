@@ -31,5 +31,6 @@ def run(args: argparse.Namespace) -> int:
     cfg = OcpConfig.from_yaml(args.ocp) if args.ocp else OcpConfig()
     c = compare(args.bags, args.out, cfg, fan, overwrite=args.overwrite, plots=not args.no_plots)
     print((args.out / "report.md").read_text())
-    print(f"report: {args.out / 'report.md'} (+ report.json, " + ", ".join(f for f in c.files if f.endswith(".png")) + ")")
+    print(f"report: {args.out / 'report.md'} (+ report.json, "
+          + ", ".join(f for f in c.files if f.endswith(".png")) + ")")
     return 0

@@ -32,8 +32,10 @@ def _loads(name: str) -> bool:
 def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=Path("demo_out"), help="output folder (bags, logs, summary)")
     p.add_argument("--scenarios", default=DEFAULT_SCENARIOS, help="comma-separated <kind>_<seed> names")
-    p.add_argument("--swap-to", default="auto", help="comma-separated swap targets (auto: brake, plus plannetx if it loads)")
-    p.add_argument("--step-period", type=float, default=0.03, help="lockstep pacing, wall s per step (so the swap lands mid-run)")
+    p.add_argument("--swap-to", default="auto",
+                   help="comma-separated swap targets (auto: brake, plus plannetx if it loads)")
+    p.add_argument("--step-period", type=float, default=0.03,
+                   help="lockstep pacing, wall s per step (so the swap lands mid-run)")
     p.add_argument("--domain-id", type=int, default=int(os.environ.get("PLANNETX_DEMO_DOMAIN", "57")),
                    help="ROS domain of the demo's nodes ($PLANNETX_DEMO_DOMAIN or 57)")
     p.add_argument("--overwrite", action="store_true",
@@ -70,7 +72,8 @@ def run(args: argparse.Namespace) -> int:
             t_swap = round(sc.duration_s / 2 / cfg.t_d) * cfg.t_d
             swap = SwapAt(args.domain_id, t_swap, target) if target else None
             t0 = time.monotonic()
-            rcs = run_loop(args.domain_id, sc.name, sc.seed, initial, bag, preload=[initial] + ([target] if target else []),
+            rcs = run_loop(args.domain_id, sc.name, sc.seed, initial, bag,
+                           preload=[initial] + ([target] if target else []),
                            extra={"scenario_player": {"min_step_period_s": args.step_period,
                                                       **({"wait_for_subscribers": 3} if swap else {})}},
                            log_dir=out / "logs" / label, on_started=(lambda g, s=swap: s.start()) if swap else None,

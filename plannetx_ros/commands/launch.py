@@ -236,7 +236,8 @@ def run_loop(domain_id: int, scenario: str, seed: int, planner: str, bag: Option
 
 
 def register(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", default="braking", help="braking | speed_limit_down | speed_limit_up | cut_in (or <kind>_<seed>)")
+    p.add_argument("--scenario", default="braking",
+                   help="braking | speed_limit_down | speed_limit_up | cut_in (or <kind>_<seed>)")
     p.add_argument("--seed", type=int, default=0, help="scenario seed (default %(default)s)")
     p.add_argument("--planner", default="mpc", help="initial backend (see `plannetx-ros planners`)")
     p.add_argument("--preload", default="", help="comma-separated backends to build at start (default: all)")
@@ -246,7 +247,8 @@ def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-logger", action="store_true", help="do not record a bag")
     p.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0")),
                    help="ROS domain of the nodes ($ROS_DOMAIN_ID or 0)")
-    p.add_argument("--keep-running", action="store_true", help="keep the nodes running after the scenario (Ctrl-C stops)")
+    p.add_argument("--keep-running", action="store_true",
+                   help="keep the nodes running after the scenario (Ctrl-C stops)")
     p.add_argument("--step-period", type=float, default=0.0, help="lockstep pacing, s per step (wall)")
     p.set_defaults(func=run)
 

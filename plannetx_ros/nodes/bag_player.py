@@ -124,7 +124,8 @@ class BagPlayerNode(Node):
         d("wait_for_subscribers", 0, descriptor("start once every played topic has this many subscriptions",
                                                 int_range=(0, 100), **ro))
         d("wait_timeout_s", 30.0, descriptor("start anyway after this wall time", float_range=(0.0, 3600.0), **ro))
-        d("linger_s", 1.0, descriptor("keep the publishers this long after the last message", float_range=(0.0, 3600.0), **ro))
+        d("linger_s", 1.0, descriptor("keep the publishers this long after the last message",
+                                      float_range=(0.0, 3600.0), **ro))
         d("exit_on_done", True, descriptor("exit when the bag has been played (not with loop)", **ro))
         names = [f.name for f in dataclasses.fields(BagPlayerConfig)]
         self.config = BagPlayerConfig(**{n: self.get_parameter(n).value for n in names})
@@ -133,7 +134,8 @@ class BagPlayerNode(Node):
                      for topic, (typ, qos) in meta.items()}
         self.pub_clock = None
         if self.config.clock_hz > 0:
-            self.pub_clock = self.pubs.get(CLOCK) or self.create_publisher(message_class(CLOCK_TYPE), CLOCK, interface_qos())
+            self.pub_clock = self.pubs.get(CLOCK) or self.create_publisher(
+                message_class(CLOCK_TYPE), CLOCK, interface_qos())
         first = self.messages[0][1] if self.messages else 0
         self.t_start_ns = first + int(round(self.config.start_offset_s * 1e9))
         self._selected = [m for m in self.messages if m[1] >= self.t_start_ns]

@@ -129,18 +129,22 @@ class McapLoggerNode(Node):
         d("output", "", descriptor("bag folder to create ('' = bags/plannetx_<UTC time>)", **ro))
         d("topics", list(DEFAULT_TOPICS), descriptor("topics to record (relative = in the node namespace)", **ro))
         d("qos_depth", 1000, descriptor("subscription queue depth", int_range=(1, 100000), **ro))
-        d("reliability", "reliable", descriptor("subscription reliability", constraints="reliable or best_effort", **ro))
+        d("reliability", "reliable", descriptor("subscription reliability", constraints="reliable or best_effort",
+                                                **ro))
         d("status_period_s", 1.0, descriptor("period of mcap_logger/status (0 = off)", float_range=(0.0, 3600.0), **ro))
         d("drain_s", 0.2, descriptor("after a stop signal, close once no message came for this long",
                                      float_range=(0.0, 60.0), **ro))
-        d("drain_max_s", 5.0, descriptor("after a stop signal, close after this at the latest", float_range=(0.0, 600.0), **ro))
-        d("max_bag_size", 0, descriptor("bytes per MCAP file before a split (0 = no split)", int_range=(0, 1 << 50), **ro))
+        d("drain_max_s", 5.0, descriptor("after a stop signal, close after this at the latest",
+                                         float_range=(0.0, 600.0), **ro))
+        d("max_bag_size", 0, descriptor("bytes per MCAP file before a split (0 = no split)",
+                                        int_range=(0, 1 << 50), **ro))
         d("max_bag_duration_s", 0.0, descriptor("seconds per MCAP file before a split (0 = no split)",
                                                 float_range=(0.0, 1e9), **ro))
         d("flush_period_s", 1.0, descriptor("hand the open chunk to the OS this often (a SIGKILL loses at most this)",
                                             float_range=(0.01, 3600.0), **ro))
         d("chunk_size", 256 * 1024, descriptor("uncompressed MCAP chunk size, bytes", int_range=(1024, 1 << 30), **ro))
-        d("compression", "zstd", descriptor("chunk compression", constraints=f"one of: {', '.join(COMPRESSIONS)}", **ro))
+        d("compression", "zstd", descriptor("chunk compression", constraints=f"one of: {', '.join(COMPRESSIONS)}",
+                                            **ro))
         names = [f.name for f in dataclasses.fields(LoggerConfig)]
         self.config = LoggerConfig(**{n: self.get_parameter(n).value for n in names})
         self.path = self.config.output_path()

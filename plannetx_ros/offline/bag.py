@@ -87,7 +87,8 @@ class BagInfo:
         return sum(c for _, c in self.topics.values())
 
     def format(self) -> str:
-        lines = [f"bag:       {self.path}", f"duration:  {self.duration_s:.3f} s", f"messages:  {self.total}", "topics:"]
+        lines = [f"bag:       {self.path}", f"duration:  {self.duration_s:.3f} s", f"messages:  {self.total}",
+                 "topics:"]
         width = max((len(t) for t in self.topics), default=10)
         for topic, (typ, count) in sorted(self.topics.items()):
             lines.append(f"  {topic:<{width}}  {count:>7d}  {typ}")
@@ -95,13 +96,15 @@ class BagInfo:
         for stamp, text in self.switches:
             lines.append(f"  at stamp {stamp * 1e-9:.3f} s: {text}")
         if self.backends:
-            lines.append("backends used: " + ", ".join(f"{b} ({self.backends.count(b)} plans)" for b in dict.fromkeys(self.backends)))
+            lines.append("backends used: " + ", ".join(f"{b} ({self.backends.count(b)} plans)"
+                                                       for b in dict.fromkeys(self.backends)))
         prov = self.custom.get("plannetx.backends")
         if prov:
             try:
                 for b, v in json.loads(prov).items():
                     lines.append(f"  {b}: ocp {v.get('ocp_hash', '?')}"
-                                 + (f", checkpoint {v.get('checkpoint', '')} {v['checkpoint_hash']}" if v.get("checkpoint_hash") else ""))
+                                 + (f", checkpoint {v.get('checkpoint', '')} {v['checkpoint_hash']}"
+                                    if v.get("checkpoint_hash") else ""))
             except (ValueError, AttributeError):
                 lines.append(f"  provenance: {prov}")
         return "\n".join(lines)
@@ -132,7 +135,7 @@ def _switches(path: Path) -> tuple[list[tuple[int, str]], list[str]]:
     derived: list[tuple[int, str]] = []
     prev = None
     last_stamp = 0
-    for _, t, msg in read_messages(path, [PLANNER_STATUS_TOPIC]):
+    for _, _t, msg in read_messages(path, [PLANNER_STATUS_TOPIC]):
         try:
             values, stamp = ma.msg_to_status(msg)
         except ValueError:
@@ -162,9 +165,9 @@ class BagRun:
 
     ego {stamp: (4,) [s, v, a, j]}; lead {stamp: (N+1, 3) or None}; limit {stamp: SpeedLimit in force
     for that ego state (the k-th speed limit for the k-th ego state when their counts match, as the
-    scenario player publishes them, else the latest one logged before it)}; plans {stamp: (N+1, 4)}; controls {stamp: (N,)}; status
-    {stamp: planner status values of the plan}; events [(receive ns, values)] (switches, invalid
-    inputs); scenario: the last ``scenario/status`` values; custom: metadata custom_data.
+    scenario player publishes them, else the latest one logged before it)}; plans {stamp: (N+1, 4)};
+    controls {stamp: (N,)}; status {stamp: planner status values of the plan}; events [(receive ns, values)]
+    (switches, invalid inputs); scenario: the last ``scenario/status`` values; custom: metadata custom_data.
     """
 
     path: str

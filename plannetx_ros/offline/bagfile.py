@@ -405,7 +405,8 @@ def _check_bag(path: Path) -> Path:
         meta = yaml.safe_load((path / METADATA).read_text())["rosbag2_bagfile_information"]
         names = list(meta["relative_file_paths"])
     except Exception:  # noqa: BLE001
-        raise ValueError(f"{path / METADATA} is not rosbag2 metadata; `plannetx-ros bag-reindex {path}` rebuilds it") from None
+        raise ValueError(f"{path / METADATA} is not rosbag2 metadata; "
+                         f"`plannetx-ros bag-reindex {path}` rebuilds it") from None
     for name in names:
         f = path / name
         if not f.exists():
@@ -469,7 +470,8 @@ def reindex(path: str | Path) -> ReindexReport:
     for f in files:
         rec = recover(f)
         msgs = [m for m in rec.messages if m[0] in rec.channels and rec.channels[m[0]][1] in rec.schemas]
-        why = rec.problem if not rec.complete else (f"{rec.bad_chunks} chunk(s) with a bad CRC" if rec.bad_chunks else "")
+        why = rec.problem if not rec.complete else (
+            f"{rec.bad_chunks} chunk(s) with a bad CRC" if rec.bad_chunks else "")
         if why:
             keep = _free_name(f.with_name(f.name + ".damaged"))
             os.replace(f, keep)
@@ -483,7 +485,7 @@ def reindex(path: str | Path) -> ReindexReport:
                 for c, lt, pt, seq, data in msgs:
                     w.add_message(cid[c], lt, data, pt, seq)
                 w.finish()
-        for c, lt, *_ in msgs:
+        for c, _lt, *_ in msgs:
             topic, sid_, _, md = rec.channels[c]
             typ = rec.schemas[sid_][0]
             if topic not in topics:

@@ -161,7 +161,8 @@ def _markdown(c: Comparison, names: Sequence[str]) -> str:
             ol, fc, dr = p["open_loop"], p["first_control"], p["driven"]
             lines.append(f"| {p['a']} | {p['b']} | {p['common_plans']} | "
                          + (f"{_f(ol['traj_mse'])} | " + " / ".join(_f(ol[f'traj_mse_{k}']) for k in 'svaj')
-                            + f" | {_f(ol['policy_mse'])} | {_f(fc['mean_abs'])} / {_f(fc['max_abs'])}" if ol else "- | - | - | -")
+                            + f" | {_f(ol['policy_mse'])} | {_f(fc['mean_abs'])} / {_f(fc['max_abs'])}"
+                            if ol else "- | - | - | -")
                          + " | " + (" / ".join(_f(dr[k]) for k in ("d_s", "d_v", "d_a")) if dr else "-") + " |")
     lines += ["", "Trajectory MSE: mean over common plans, stages 1..N and [s, v, a, j] of (x_b - x_a)^2 (SI); "
               "policy MSE: mean of (u0_b - u0_a)^2 (the paper's definitions, core.learning.evaluate). "
@@ -263,7 +264,8 @@ def _plots(runs: Sequence[BagRun], names: Sequence[str], cfg: OcpConfig, out: Pa
         times = np.sort([float(v.get("solve_time_s", "nan")) * 1e3 for v in r.status.values()])
         times = times[np.isfinite(times) & (times > 0)]
         if times.size:
-            ax.step(times, np.arange(1, times.size + 1) / times.size, where="post", color=colors[i % len(colors)], label=n)
+            ax.step(times, np.arange(1, times.size + 1) / times.size, where="post", color=colors[i % len(colors)],
+                    label=n)
     ax.set_xscale("log")
     ax.set_xlabel("planning time [ms] (planner/status solve_time_s)")
     ax.set_ylabel("fraction of plans")
@@ -292,8 +294,8 @@ def compare(bags: Sequence[str | Path], out: str | Path, cfg: Optional[OcpConfig
     mark_output(out, "compare")
     per_bag = [bag_stats(r, cfg) for r in runs]
     pairs = [pair_stats(runs[i], runs[j]) for i in range(len(runs)) for j in range(i + 1, len(runs))]
-    for p, (i, j) in zip(pairs, [(i, j) for i in range(len(runs)) for j in range(i + 1, len(runs))]):
-        p["a"], p["b"] = names[i], names[j]
+    for p, (ia, ib) in zip(pairs, [(i, j) for i in range(len(runs)) for j in range(i + 1, len(runs))]):
+        p["a"], p["b"] = names[ia], names[ib]
     files = _plots(runs, names, cfg, out, fan_times) if plots else []
     c = Comparison(per_bag, pairs, ["report.md", "report.json"] + files)
     (out / "report.json").write_text(json.dumps(c.to_json(), indent=2, default=str))

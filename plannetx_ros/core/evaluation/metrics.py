@@ -136,8 +136,9 @@ class RunTrace:
         if len(statuses) != k:
             raise ValueError(f"RunTrace.from_sim: {len(statuses)} statuses for {k} steps (run it with run_closed_loop)")
         return cls(t=result.t, ego=result.ego, lead=result.lead_states, speed_limit=result.speed_limits,
-                   success=[bool(s.success) for s in statuses], fallback=[bool(s.fallback_used) for s in statuses],
-                   solve_time_s=[float(s.solve_time_s) for s in statuses],
+                   success=np.asarray([bool(s.success) for s in statuses], dtype=bool),
+                   fallback=np.asarray([bool(s.fallback_used) for s in statuses], dtype=bool),
+                   solve_time_s=np.asarray([float(s.solve_time_s) for s in statuses], dtype=np.float64),
                    collisions=result.collisions_by_class(), v_negative=result.count("v_negative"),
                    planner_errors=result.count("planner_error"))
 

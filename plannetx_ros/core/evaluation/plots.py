@@ -76,7 +76,8 @@ def plot_distance_distribution(path: Path, rows: Sequence[Mapping], planners: Se
         hi = max(float(v.max()) for v in vals.values()) * 1.01 + 1e-9
         bins = np.logspace(np.log10(lo), np.log10(max(hi, lo * 10)), 40)
         for i, (p, v) in enumerate(vals.items()):
-            ax.hist(np.clip(v, lo, None), bins=bins, histtype="step", color=f"C{i}", label=f"{p} (mean {v.mean():.2f} m)")
+            ax.hist(np.clip(v, lo, None), bins=bins, histtype="step", color=f"C{i}",
+                    label=f"{p} (mean {v.mean():.2f} m)")
         ax.set_xscale("log")
         ax.legend(fontsize=8)
     ax.set_xlabel("‖Δs‖ per scenario [m] (RMS over steps, vs the reference)")

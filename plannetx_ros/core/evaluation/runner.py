@@ -20,6 +20,7 @@ import numpy as np
 
 from ..config import OcpConfig
 from ..scenarios.scenario import Scenario
+from ..types import PlanningProblem
 from .metrics import RunTrace, run_metrics, timing_stats, trajectory_distance
 
 _PLANNERS: dict[tuple[str, str], Any] = {}   # (planner name, OcpConfig hash) -> built planner (per process)
@@ -98,6 +99,7 @@ def run_job(job: Job, planner: Any = None) -> dict[str, Any]:
     trace = RunTrace.from_sim(res)
     metrics = run_metrics(trace, job.cfg)
     ego = res.ego
+    lead = trace.lead  # res.lead_states, checked (K+1, 3) by RunTrace
     return _clean({
         "scenario": job.scenario.name, "kind": job.scenario.kind, "planner": job.planner,
         "source": job.scenario.source, "metrics": metrics,
@@ -106,7 +108,7 @@ def run_job(job: Job, planner: Any = None) -> dict[str, Any]:
         "first_collision": next((e.detail for e in res.events if e.kind == "collision"), ""),
         "trace": {"t": _floats(res.t), "s": _floats(ego[:, 0]), "v": _floats(ego[:, 1]), "a": _floats(ego[:, 2]),
                   "j": _floats(ego[:, 3]), "gap": _floats(res.gaps), "safety_distance": _floats(res.safety_distances),
-                  "lead_s": _floats(res.lead_states[:, 0]), "lead_v": _floats(res.lead_states[:, 1]),
+                  "lead_s": _floats(lead[:, 0]), "lead_v": _floats(lead[:, 1]),
                   "speed_limit": _floats(res.speed_limits),
                   "solve_time_s": _floats(trace.solve_time_s), "success": [bool(b) for b in trace.success],
                   "fallback": [bool(b) for b in trace.fallback]},
@@ -251,14 +253,15 @@ def timing_pass(scenarios: Sequence[Scenario], planners: Sequence[str], cfg: Ocp
                 instances: int = 200, reps: int = 20) -> dict[str, dict]:
     """Policy and planning time the paper's way on the closed-loop problems: ``instances`` problems the
     reference saw (5 per scenario, spread over its steps, from scenarios spread over the suite), each
-    timed ``reps`` times, the minimum kept; median and 95 % quantile over problems [ms]. Policy time = ``first_control`` where a planner has it (the
-    learned ones), else the whole plan. MPCs are built without warm start (independent problems)."""
+    timed ``reps`` times, the minimum kept; median and 95 % quantile over problems [ms]. Policy time =
+    ``first_control`` where a planner has it (the learned ones), else the whole plan. MPCs are built
+    without warm start (independent problems)."""
     from ..planners import make_planner
     from ..sim.closed_loop import ClosedLoopSim
 
     set_single_thread()
     ref = make_planner(reference, cfg)
-    problems = []
+    problems: list[PlanningProblem] = []
     per = 5  # problems per scenario, evenly spread over its steps (not the start only)
     picks = np.unique(np.linspace(0, len(scenarios) - 1, max(1, int(math.ceil(instances / per)))).round().astype(int))
     for idx_sc in picks:

@@ -44,7 +44,8 @@ def table2(aggregates: Mapping[str, Mapping], timing: Optional[Mapping[str, Mapp
         pla = t.get("planning", {}).get("p95_ms") if t else None
         label = paper.get("label", name)
         label = f"{label} (`{name}`)" + (" — reference" if name == reference else "")
-        lines.append(f"| {label} | {_pair(agg.get('d_s'), paper.get('d_s'))} | {_pair(agg.get('d_v'), paper.get('d_v'))} | "
+        lines.append(f"| {label} | {_pair(agg.get('d_s'), paper.get('d_s'))} | "
+                     f"{_pair(agg.get('d_v'), paper.get('d_v'))} | "
                      f"{_pair(agg.get('d_a'), paper.get('d_a'))} | {_pair(pol, paper.get('policy_ms'), 3)} | "
                      f"{_pair(pla, paper.get('planning_ms'), 3)} |")
     return "\n".join(lines)

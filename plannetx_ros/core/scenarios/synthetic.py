@@ -84,7 +84,7 @@ def make_scenario(kind: str, seed: int = 0, cfg: Optional[OcpConfig] = None) -> 
         t_b = rng.uniform(0.5, 2.0)
         lead = TrafficCar("lead", s0=gap, v0=v_lead, idm=idm,
                           v_des_schedule=((t_b, v_lead * rng.uniform(0.1, 0.5)),), obeys_speed_limit=False)
-        cars = (lead,)
+        cars: tuple[TrafficCar, ...] = (lead,)
         limit = SpeedLimit(v_top, v_top)
         desc = f"lead {gap:.0f} m ahead at {v_lead:.1f} m/s brakes (<= {idm.b_max:.1f} m/s^2) from t={t_b:.1f} s"
     elif kind in ("speed_limit_down", "speed_limit_up"):
@@ -188,6 +188,7 @@ def suite_accepts(sc: Scenario, cfg: Optional[OcpConfig] = None) -> bool:
     if sc.kind == "cut_in":
         c = next(car for car in sc.cars if car.cut_in_time is not None)
         t = c.cut_in_time
+        assert t is not None  # the car was picked for having one
         v_e = min(v0 + SUITE_EGO_ACCEL * t, sc.speed_limit.v_max_1)
         s_e = v0 * t + 0.5 * (v_e - v0) * t
         gap = c.s0 + c.v0 * t - s_e
@@ -285,7 +286,8 @@ def _make_extra(kind: str, seed: int, rng: np.random.Generator, cfg: OcpConfig) 
             limit = SpeedLimit(lim, lim)
         if rng.uniform() < 0.5:
             gap = rng.uniform(50.0, 100.0)
-            cars = (TrafficCar("lead", s0=gap, v0=lim * rng.uniform(0.8, 1.0), idm=IdmParams(v_des=v_top, b_max=b_max)),)
+            cars = (TrafficCar("lead", s0=gap, v0=lim * rng.uniform(0.8, 1.0),
+                               idm=IdmParams(v_des=v_top, b_max=b_max)),)
         desc = (f"ego at {v0:.1f} m/s above the {lim:.1f} m/s limit"
                 + (f", drop to {limit.v_max_2:.1f} m/s at s={limit.s_change:.0f} m" if limit.has_change else "")
                 + (", IDM lead" if cars else ""))
@@ -301,7 +303,7 @@ def _make_extra(kind: str, seed: int, rng: np.random.Generator, cfg: OcpConfig) 
             # Start positions chosen at the cut-in time: each enters behind the previous one, inside the gap.
             gaps_at_cut = []
             ok = True
-            prev_s = None
+            prev_s: Optional[float] = None
             s_starts = []
             for i, (tc, vc) in enumerate(zip(times, speeds)):
                 ego_s = v0 * tc  # the worst case: the ego kept its start speed (the limit)
@@ -334,7 +336,7 @@ def _make_extra(kind: str, seed: int, rng: np.random.Generator, cfg: OcpConfig) 
         n_cars = int(rng.integers(2, 5))
         s = d_min + v0 * rng.uniform(1.2, 2.0)
         cars_l = []
-        for i in range(n_cars):
+        for _ in range(n_cars):
             v_c = v0 * rng.uniform(0.9, 1.1)
             idm = IdmParams(v_des=v_c, b_max=rng.uniform(3.0, b_max))
             cars_l.append((s, v_c, idm))
@@ -369,8 +371,8 @@ def synthetic_suite(n: int = 1540, seed: int = 0, cfg: Optional[OcpConfig] = Non
                     limit: Optional[int] = None) -> list[Scenario]:
     """The benchmark's synthetic suite: ``n`` scenarios (the paper's 1540 by default) split over
     ``ALL_KINDS`` by ``SUITE_SHARES`` (:func:`suite_counts`); kind k gets the n_k first accepted seeds
-    from ``seed`` on (names ``<kind>_<seed>``), skipping the seeds :func:`suite_accepts` rejects (a built-in ``cut_in`` or
-    ``speed_limit_down`` whose collision or speed-limit violation is unavoidable). Deterministic; the
+    from ``seed`` on (names ``<kind>_<seed>``), skipping the seeds :func:`suite_accepts` rejects (a built-in
+    ``cut_in`` or ``speed_limit_down`` whose collision or speed-limit violation is unavoidable). Deterministic; the
     kinds interleaved (the first scenario of every kind, then the second, ...), so that any prefix of
     the suite covers the kinds evenly. ``limit``: only the first ``limit`` scenarios of that order
     (generated without the rest)."""
@@ -387,7 +389,8 @@ def synthetic_suite(n: int = 1540, seed: int = 0, cfg: Optional[OcpConfig] = Non
         need[k] = max(need[k], i + 1)
     per_kind = {}
     for k in ALL_KINDS:
-        got, s = [], int(seed)
+        got: list[Scenario] = []
+        s = int(seed)
         while len(got) < need[k]:
             sc = make_scenario(k, s, cfg)
             if suite_accepts(sc, cfg):

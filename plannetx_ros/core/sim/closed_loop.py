@@ -260,7 +260,8 @@ class ClosedLoopSim:
             self._s[i], self._v[i], self._a[i] = s, v, a
             self._present[i], self._in_ego_lane[i] = present, lane
             if present and lane and (initial or not was):
-                # In the ego lane from the start: followed, never a cut-in; appearing or changing into it later: entered.
+                # In the ego lane from the start: followed, never a cut-in; appearing or changing into it
+                # later: entered.
                 self._entered_t[i] = -math.inf if initial else t
 
     def _accelerations(self) -> None:
@@ -420,7 +421,8 @@ class ClosedLoopSim:
         limit = float(self.scenario.speed_limit.at(x[0]))
         if x[1] > limit + self.tol_speed:
             ev.append(SimEvent(k, t, SPEED_LIMIT, x[1] - limit, f"v {x[1]:.2f} m/s above limit {limit:.2f} m/s"))
-        for idx, (lo, hi, label) in enumerate(((c.v_min, c.v_max, "v"), (c.a_min, c.a_max, "a"), (c.j_min, c.j_max, "j"))):
+        bounds = ((c.v_min, c.v_max, "v"), (c.a_min, c.a_max, "a"), (c.j_min, c.j_max, "j"))
+        for idx, (lo, hi, label) in enumerate(bounds):
             val = x[idx + 1]
             excess = max(lo - val, val - hi)
             if excess > self.tol_box:
