@@ -300,31 +300,16 @@ def generate(out_dir: str | Path, cfg: OcpConfig, dcfg: DatasetConfig,
             "shards": dcfg.n_shards, "skipped_shards": skipped}
 
 
-RAY_HINT = "Ray is an optional extra: pip install 'plannetx_ros[ray]' (or pip install ray==2.48.0)"
-
-
 def _ray_shards(jobs: list, workers: int, address: str):
     """Yield the results of ``_solve_shard`` over ``jobs`` computed as Ray tasks, as they finish."""
-    try:
-        import ray
-    except ImportError:
-        raise ValueError(f"--ray: {RAY_HINT}") from None
-    started = False
-    if not ray.is_initialized():
-        if address == "local":
-            ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False)
-        else:
-            ray.init(address=address, log_to_driver=False)
-        started = True
-    try:
+    from ..parallel import ray_session
+
+    with ray_session(address, workers) as ray:
         task = ray.remote(num_cpus=1)(_solve_shard)
         pending = [task.remote(job) for job in jobs]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             yield ray.get(done[0])
-    finally:
-        if started:
-            ray.shutdown()
 
 
 def _shard_complete(out: Path, index: int, count: int, cfg: OcpConfig) -> bool:
