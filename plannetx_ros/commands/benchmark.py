@@ -120,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             import ray  # noqa: F401
         except ImportError:
-            from ..core.evaluation.runner import RAY_HINT
+            from ..core.parallel import RAY_HINT
 
             raise ValueError(f"--ray: {RAY_HINT}") from None
     cfg = OcpConfig()

@@ -19,12 +19,12 @@ from typing import Any, Callable, Iterable, Optional, Sequence
 import numpy as np
 
 from ..config import OcpConfig
+from ..parallel import ray_session
 from ..scenarios.scenario import Scenario
 from ..types import PlanningProblem
 from .metrics import RunTrace, run_metrics, timing_stats, trajectory_distance
 
 _PLANNERS: dict[tuple[str, str], Any] = {}   # (planner name, OcpConfig hash) -> built planner (per process)
-RAY_HINT = "Ray is an optional extra: pip install 'plannetx_ros[ray]' (or pip install ray==2.60.0)"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -187,19 +187,9 @@ def execute(jobs: Sequence[Job], store: JobStore, workers: int = 1, ray_address:
 
 def _execute_ray(todo: Sequence[Job], store: JobStore, workers: int, address: str,
                  progress: Optional[Callable[[int], None]]) -> None:
-    try:
-        import ray
+    with ray_session(address, workers) as ray:
         from ray.util import ActorPool
-    except ImportError:
-        raise ValueError(f"--ray: {RAY_HINT}") from None
-    started = False
-    if not ray.is_initialized():
-        if address == "local":
-            ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False)
-        else:
-            ray.init(address=address, log_to_driver=False)
-        started = True
-    try:
+
         worker_cls = ray.remote(num_cpus=1)(_RayWorker)
         actors = [worker_cls.remote() for _ in range(max(1, workers))]
         pool = ActorPool(actors)
@@ -207,9 +197,6 @@ def _execute_ray(todo: Sequence[Job], store: JobStore, workers: int, address: st
             store.write(key, record)
             if progress:
                 progress(1)
-    finally:
-        if started:
-            ray.shutdown()
 
 
 class _RayWorker:
