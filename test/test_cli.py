@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 from plannetx_ros import cli
 
@@ -239,9 +240,17 @@ def test_bench_ros_latency_old_and_new_spelling(tmp_path, ros_env):
 
 
 def test_compress_fp16_recipe(tmp_path):
+    # the shipped recipe's settings with its evaluation data made here (a clean clone has no data/)
+    data = tmp_path / "data"
+    made = _run(["dataset", "--out", str(data), "--splits", "test", "--test", "16", "--shard-size", "16"], timeout=300)
+    assert made.returncode == 0, made.stderr[-2000:]
+    shipped = yaml.safe_load((ROOT / "configs" / "compress" / "plannetx_fp16.yaml").read_text())
+    shipped["quantize"]["eval_data"] = str(data / "test")
+    recipe = tmp_path / "plannetx_fp16.yaml"
+    recipe.write_text(yaml.safe_dump(shipped))
     out = tmp_path / "plannetx_fp16.pt"
-    proc = _run(["compress", str(ROOT / "configs" / "compress" / "plannetx_fp16.yaml"),
-                 str(ROOT / "plannetx_ros" / "models" / "plannetx.pt"), str(out)], timeout=300)
+    proc = _run(["compress", str(recipe), str(ROOT / "plannetx_ros" / "models" / "plannetx.pt"), str(out)],
+                timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert out.exists() and out.with_suffix(".json").exists()
 
