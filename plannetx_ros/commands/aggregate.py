@@ -7,7 +7,9 @@ problem with the MPC and writes a dataset split that training mixes with sampled
 from __future__ import annotations
 
 import argparse
+import functools
 import json
+from typing import Any, Optional
 
 
 def register(p: argparse.ArgumentParser) -> None:
@@ -28,18 +30,28 @@ def register(p: argparse.ArgumentParser) -> None:
     p.set_defaults(func=run)
 
 
+@functools.lru_cache(maxsize=2)
+def _planners(policy_name: str, checkpoint: Optional[str]) -> tuple[Any, Any]:
+    """(policy or None for 'mpc', the labelling MPC), built once per process: a job is a block of
+    scenarios, and a worker runs many (``collect`` resets the policy per scenario; the expert plans
+    cold)."""
+    from ..core.config import OcpConfig
+    from ..core.planners import make_planner
+
+    cfg = OcpConfig()
+    policy = None
+    if policy_name != "mpc":
+        policy = make_planner(policy_name, cfg, **({"checkpoint": checkpoint} if checkpoint else {}))
+    return policy, make_planner("mpc", cfg, warm_start=False)
+
+
 def _collect_part(args: tuple) -> dict:
     policy_name, checkpoint, acfg_dict = args
     from ..core.config import OcpConfig
     from ..core.learning.aggregate import AggregateConfig, collect
-    from ..core.planners import make_planner
 
-    cfg = OcpConfig()
-    acfg = AggregateConfig(**acfg_dict)
-    policy = None
-    if policy_name != "mpc":
-        policy = make_planner(policy_name, cfg, **({"checkpoint": checkpoint} if checkpoint else {}))
-    return collect(policy, cfg, acfg)
+    policy, expert = _planners(policy_name, checkpoint)
+    return collect(policy, OcpConfig(), AggregateConfig(**acfg_dict), expert=expert)
 
 
 def run(args: argparse.Namespace) -> int:

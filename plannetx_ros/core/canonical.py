@@ -60,11 +60,12 @@ def canonical_problem(problem: PlanningProblem, cfg: OcpConfig) -> PlanningProbl
         v2, sc = v1, math.inf
     elif sc <= s0:
         v1, sc = v2, math.inf
-    feasible = _keeps_rows(cfg, v0, a0, j0, v1)
+    lead = problem.lead
+    # the reach rules need a start that can keep the hard rows; most problems need neither rule
+    feasible = (math.isfinite(sc) or lead is not None) and _keeps_rows(cfg, v0, a0, j0, v1)
     reach = cfg.horizon * cfg.t_d   # s_k <= s0 + cap t_k + 1 m, largest at the last stage
     if feasible and math.isfinite(sc) and sc > s0 + speed_cap(cfg, x0, v1) * reach + 1.0:
         v2, sc = v1, math.inf       # the change cannot be reached under v_max_1
-    lead = problem.lead
     if lead is not None and feasible and not math.isfinite(sc):
         # the row is inactive when the nearest predicted lead position exceeds the farthest reachable
         # ego position by the largest safety distance the ego could need (at its largest speed, a lead

@@ -29,8 +29,6 @@ from typing import Any, Optional
 import numpy as np
 
 from ..config import OcpConfig
-from ..types import PlanningProblem
-from .fallback import braking_plan
 from .learned import LearnedPlanner
 
 log = logging.getLogger(__name__)
@@ -61,25 +59,8 @@ class _ArtefactPlanner(LearnedPlanner):
 
     def __init__(self, cfg: OcpConfig, backend: str, path: Path, model: Any, meta: dict[str, Any],
                  engine: str) -> None:
-        # LearnedPlanner.__init__ loads an ordinary checkpoint; set the same attributes from the artefact
-        import torch
-
-        from ..learning.dataset import problem_params
-
-        self.model, self.meta = model, meta
-        self.name = backend
-        self.config = cfg
-        self.checkpoint = path
-        self.engine = engine
-        self._torch = torch
-        self._params = problem_params
-        self._fast = None
-
-    def first_control(self, problem: PlanningProblem) -> float:
-        """u_0 only [m/s^4] (the paper's policy time); ValueError on invalid input."""
-        x0, P = self._inputs(self._canonical(problem))
-        u = self._first(x0, P)
-        return u if np.isfinite(u) else float(braking_plan(self.config, x0)[1][0])
+        # LearnedPlanner.__init__ loads an ordinary checkpoint; bind the artefact's network instead
+        self._bind(cfg, backend, path, model, meta, engine, fast=None)
 
     def _first(self, x0: np.ndarray, P: np.ndarray) -> float:
         return float(self.predict(x0, P)[1][0])

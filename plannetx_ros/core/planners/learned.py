@@ -68,25 +68,35 @@ class LearnedPlanner:
             raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
         if dtype not in ("float32", "float64"):
             raise ValueError(f"dtype must be one of ('float32', 'float64'), got {dtype!r}")
-        import torch  # only learned backends import torch
-
         from ..learning.checkpoint import load_checkpoint
-        from ..learning.dataset import problem_params
         from ..learning.fast import fast_model
 
         path = Path(checkpoint) if checkpoint is not None else shipped_checkpoint(backend)
         if not path.exists():
             raise ValueError(f"no checkpoint for planner {backend!r} at {path}; train one with "
                              f"`plannetx-ros train --model {backend}` and pass checkpoint=PATH")
-        self.model, self.meta = load_checkpoint(path, cfg)
+        model, meta = load_checkpoint(path, cfg)
+        self._bind(cfg, backend, path, model, meta, engine,
+                   fast_model(model, np.float32 if dtype == "float32" else np.float64, keep,
+                              native=(engine == "native")))
+
+    def _bind(self, cfg: OcpConfig, backend: str, path: Path, model: Any, meta: dict, engine: str,
+              fast: Any) -> None:
+        """Set what ``plan`` and ``first_control`` use: the one place for every way of loading a
+        network (ordinary checkpoints here, compressed artefacts in ``compressed.py``); ``fast``: the
+        fused inference (None: ``predict`` and ``_first`` are overridden)."""
+        import torch  # only learned backends import torch
+
+        from ..learning.dataset import problem_params
+
+        self.model, self.meta = model, meta
         self.name = backend
         self.config = cfg
         self.checkpoint = path
         self.engine = engine
         self._torch = torch
         self._params = problem_params
-        self._fast = fast_model(self.model, np.float32 if dtype == "float32" else np.float64, keep,
-                                native=(engine == "native"))
+        self._fast = fast
 
     def reset(self) -> None:
         """Stateless: nothing to forget."""
@@ -117,8 +127,12 @@ class LearnedPlanner:
     def first_control(self, problem: PlanningProblem) -> float:
         """u_0 only [m/s^4] (the paper's policy time); ValueError on invalid input."""
         x0, P = self._inputs(self._canonical(problem))
-        u = self._fast.first_control(x0, P)
+        u = self._first(x0, P)
         return u if np.isfinite(u) else float(braking_plan(self.config, x0)[1][0])
+
+    def _first(self, x0: np.ndarray, P: np.ndarray) -> float:
+        """The raw first control (may be non-finite)."""
+        return self._fast.first_control(x0, P)
 
     def plan(self, problem: PlanningProblem) -> Plan:
         """The learned plan (see module docstring); raises ValueError on invalid input."""
