@@ -283,6 +283,30 @@ def test_loss_sampling_is_unbiased_bounded_and_resumes(tmp_path, tiny):
     assert recs[-1]["val_loss"] < recs[0]["val_loss"]
 
 
+def test_drop_box_breaking_leaves_out_expert_plans_that_break_a_box(tmp_path, tiny):
+    """With drop_box_breaking the training split loses exactly the instances whose expert plan breaks
+    a box (here 3, made to brake at -9 m/s^2), and the checkpoint's data identity says so."""
+    import dataclasses
+
+    from plannetx_ros.core.learning.checkpoint import read_checkpoint
+    from plannetx_ros.core.learning.train import train
+
+    with pytest.raises(ValueError, match="TrainConfig.drop_box_breaking"):
+        TrainConfig(drop_box_breaking="yes")
+    X = tiny.X.copy()
+    X[[1, 4, 7], 5, 2] = -9.0
+    broken = dataclasses.replace(tiny, X=X)
+    cfg = TrainConfig(model="plannetx", width=16, depth=1, batch_size=8, epochs=1, seed=1,
+                      drop_box_breaking=True, out=str(tmp_path / "run"))
+    train(cfg, CFG, broken, tiny)
+    ident = read_checkpoint(tmp_path / "run" / "best.pt")["dataset"]["train"]
+    assert ident["dropped"] == {"box_breaking_expert_plan": 3} and ident["n"] == len(tiny) - 3
+    kept = broken.select(np.arange(len(tiny)) % 2 == 0, "even")
+    assert len(kept) == (len(tiny) + 1) // 2 and np.array_equal(kept.X, X[::2])
+    with pytest.raises(ValueError, match="ExpertData.select"):
+        broken.select(np.ones(3, dtype=bool), "bad")
+
+
 def test_a_model_first_run_in_inference_mode_still_trains(tiny):
     torch.manual_seed(0)
     m = PlanNetX(CFG, width=16, depth=1)

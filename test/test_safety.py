@@ -187,8 +187,9 @@ def test_chain_stages_each_forced():
 
 class _FailingMpc:
     name = "mpc"
+    last_start = "cold"
 
-    def plan(self, problem):
+    def plan(self, problem, guess=None):
         X, U = braking_plan(CFG, problem.x0)
         from plannetx_ros.core.types import Plan, PlanStatus
         return Plan(X, U, PlanStatus("mpc", False, "fallback", 0.0, fallback_used=True,
@@ -199,10 +200,10 @@ class _FailingMpc:
 
 
 class _SlowMpc(_FailingMpc):
-    def plan(self, problem):
+    def plan(self, problem, guess=None):
         import time
         time.sleep(0.3)
-        return super().plan(problem)
+        return super().plan(problem, guess)
 
 
 def make_broken_mpc_chain(real, mpc=None, budget_s=0.0):
@@ -272,6 +273,25 @@ def test_row_excess_torch_matches_check_plan():
         assert max(0.0, vn.max()) == pytest.approx(c.violation["v_min"], abs=1e-12)
         # the speed-limit row: equal away from the change (check_plan lets s == s_change take either limit)
         assert max(0.0, lim.max()) >= c.violation["speed_limit"] - 1e-9
+
+
+def test_box_excess_matches_check_plan():
+    """The batched box rows (screening expert data) agree with check_plan's box rows, plan by plan."""
+    from plannetx_ros.core.constraints import box_excess
+
+    rng = np.random.default_rng(5)
+    plans, problems = [], []
+    for _ in range(60):
+        p, _ = sample_problem(rng, CFG, overspeed=True)
+        X = braking_plan(CFG, p.x0)[0] if rng.uniform() < 0.3 else _cruise(float(p.x0[1]))
+        X = X + rng.normal(0.0, 2.0, X.shape) * (rng.uniform() < 0.5)   # half of them break boxes
+        plans.append(X)
+        problems.append(p)
+    got = box_excess(CFG, np.stack(plans))
+    boxes = ("v_min", "v_max", "a_min", "a_max", "j_min", "j_max")
+    want = [max(check_plan(CFG, X, p).violation[r] for r in boxes) for X, p in zip(plans, problems)]
+    assert got == pytest.approx(want, abs=1e-12)
+    assert (got > 0).sum() >= 20 and (got == 0).sum() >= 20
 
 
 def test_canonical_form_is_exact_on_random_problems():

@@ -125,6 +125,16 @@ def check_plan(cfg: OcpConfig, states: np.ndarray, problem: PlanningProblem,
     return PlanCheck(True, viol)
 
 
+def box_excess(cfg: OcpConfig, X: np.ndarray) -> np.ndarray:
+    """Largest violation of the v, a and j box rows (v >= 0 included) over stages 1..N of each
+    trajectory in X (M, N+1, 4) [SI units of the row]; (M,), 0 where every box holds. The batched
+    form of ``check_plan``'s box rows (a test pins it), for screening expert data."""
+    Y = np.asarray(X, dtype=np.float64)[:, 1:]
+    v, a, j = Y[..., 1], Y[..., 2], Y[..., 3]
+    per = np.stack([cfg.v_min - v, v - cfg.v_max, cfg.a_min - a, a - cfg.a_max, cfg.j_min - j, j - cfg.j_max])
+    return np.maximum(per.max(axis=(0, 2)), 0.0)
+
+
 def row_excess_torch(cfg: OcpConfig, X, P):
     """The rows' signed excess over stages 1..N in torch, for training (a test pins it to
     :func:`check_plan`): X (B, N+1, 4) states, P (B, N+1, 6) parameters [s_lead, v_lead, a_lead,

@@ -347,6 +347,18 @@ class ExpertData:
     def __len__(self) -> int:
         return int(self.x0.shape[0])
 
+    def select(self, keep: np.ndarray, why: str) -> "ExpertData":
+        """The instances where the boolean mask ``keep`` (M,) is True; ``why`` names the selection in
+        the identity (with the number dropped), so a run on selected data says so."""
+        keep = np.asarray(keep, dtype=bool)
+        if keep.shape != (len(self),):
+            raise ValueError(f"ExpertData.select: mask of shape {keep.shape}, expected ({len(self)},)")
+        return dataclasses.replace(self, x0=self.x0[keep], P=self.P[keep], X=self.X[keep], U=self.U[keep],
+                                   max_slack=self.max_slack[keep],
+                                   identity={**self.identity, "n": int(keep.sum()),
+                                             "dropped": {**self.identity.get("dropped", {}),
+                                                         why: int((~keep).sum())}})
+
     def subset(self, n: int) -> "ExpertData":
         """The first n instances."""
         return dataclasses.replace(self, x0=self.x0[:n], P=self.P[:n], X=self.X[:n], U=self.U[:n],

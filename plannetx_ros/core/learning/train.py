@@ -61,6 +61,19 @@ class TrainConfig:
     ema: decay per optimiser step of an exponential moving average of the weights (0 = off). When on,
     validation, the best checkpoint and the test metrics use the averaged weights (the raw weights'
     validation trajectory MSE is logged beside them as ``val_traj_mse_raw``).
+    drop_box_breaking: leave out of the training split the instances whose expert plan breaks a v, a or j
+    box by more than ``constraints.HARD_TOL`` (``constraints.box_excess``). Why: from an infeasible start
+    (far over a dropping limit, a standstill lead too close) the MPC's exact penalty trades box
+    violations (a down to -10 m/s^2) for the other rows; a network whose controls are projected into the
+    boxes cannot follow such a plan, so its loss there is irreducible: in the closed-loop aggregated data
+    these are ~1 % of the instances and carried ~60 % of the training loss. Validation and test keep them.
+    sampling: how an epoch's n training instances are drawn. ``uniform``: a permutation (each once).
+    ``loss``: with replacement, instance i with probability p_i = sampling_mix / n + (1 - sampling_mix)
+    * l_i / sum(l), l_i its latest per-instance training loss (scored once at the start, then updated
+    whenever it is in a batch), and its loss weighted by 1 / (n p_i), so the objective is unchanged
+    (importance sampling; the weight is at most 1 / sampling_mix). Why: the test error is dominated
+    by a few hard instances (the worst 1 % carry half of the trajectory MSE), which uniform
+    batches visit once per epoch.
     sampling: how an epoch's n training instances are drawn. ``uniform``: a permutation (each once).
     ``loss``: with replacement, instance i with probability p_i = sampling_mix / n + (1 - sampling_mix)
     * l_i / sum(l), l_i its latest per-instance training loss (scored once at the start, then updated
@@ -98,6 +111,7 @@ class TrainConfig:
     sampling: str = "uniform"
     sampling_mix: float = 0.5
     w_violation: float = 0.0
+    drop_box_breaking: bool = False
 
     def __post_init__(self) -> None:
         if self.model not in BACKENDS:
@@ -135,6 +149,8 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.time_budget_s must be >= 0, got {self.time_budget_s}")
         if isinstance(self.ema, bool) or not isinstance(self.ema, (int, float)) or not 0 <= self.ema < 1:
             raise ValueError(f"TrainConfig.ema must be a decay in [0, 1) (0 = off), got {self.ema!r}")
+        if not isinstance(self.drop_box_breaking, bool):
+            raise ValueError(f"TrainConfig.drop_box_breaking must be true or false, got {self.drop_box_breaking!r}")
         if self.sampling not in SAMPLINGS:
             raise ValueError(f"TrainConfig.sampling must be one of {SAMPLINGS}, got {self.sampling!r}")
         if isinstance(self.sampling_mix, bool) or not isinstance(self.sampling_mix, (int, float)) \
@@ -292,6 +308,13 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
     for name, d in (("train", train_data), ("val", val_data), ("test", test_data)):
         if d is not None and d.ocp_config_hash != cfg.config_hash():
             raise ValueError(f"{name} data made for OcpConfig hash {d.ocp_config_hash}, not {cfg.config_hash()}")
+    if tcfg.drop_box_breaking:
+        from ..constraints import HARD_TOL, box_excess
+
+        keep = box_excess(cfg, train_data.X) <= HARD_TOL
+        log.info("drop_box_breaking: %d of %d training instances have an expert plan that breaks a box",
+                 int((~keep).sum()), len(keep))
+        train_data = train_data.select(keep, "box_breaking_expert_plan")
     with open(out / "train_config.json", "w", encoding="utf-8") as fh:
         json.dump(dataclasses.asdict(tcfg), fh, indent=1)
 
