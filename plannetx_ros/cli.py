@@ -27,6 +27,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                   "closed-loop data aggregation (DAgger): MPC labels on the states a policy visits"),
     "train": ("plannetx_ros.commands.train",
               "train a learned planner (plannetx, plannetx_enc, bc, plannetx_lu) from YAML"),
+    "recipe": ("plannetx_ros.commands.recipe",
+               "run a whole training recipe (datasets, DAgger rounds, export) in order, resumably"),
     "evaluate": ("plannetx_ros.commands.evaluate", "open-loop metrics on the test set (the paper's Table 1)"),
     "bench-planners": ("plannetx_ros.commands.bench_planners", "planning/policy time of all planners (paper method)"),
     "launch": ("plannetx_ros.commands.launch",

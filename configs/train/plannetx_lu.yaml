@@ -1,19 +1,43 @@
-# PlanNetX (control-trajectory loss L^u, the ablation). Width 256 instead of the paper's 512: ~4x cheaper per
-# step, which is what the 0.5 ms planning-time target and the 2-core CPU training budget need.
-train:
-  model: plannetx_lu
-  train_data: data/expert/train
-  val_data: data/expert/val
-  test_data: data/expert/test
-  out: runs/plannetx_lu_100k
-  width: 256
-  depth: 3
-  lookahead: [1, 2, 3, 4, 6, 8, 10, 13, 16, 20, 25, 30]   # the same network as plannetx
-  lr: 0.001
-  lr_final_factor: 0.01
-  batch_size: 128
-  epochs: 8
-  seed: 0
-  max_val: 10000   # validate each epoch on the first 10000 of the 33333 (CPU budget)
-  gamma: 0.98
-  threads: 1
+# Recipe of the shipped `plannetx_lu`: PlanNetX with the control-trajectory loss L^u (the paper's ablation), look-ahead, trained for closed loop by one DAgger round.
+#
+#   .venv/bin/plannetx-ros recipe configs/train/plannetx_lu.yaml --dry-run     # the steps and their state
+#   .venv/bin/plannetx-ros recipe configs/train/plannetx_lu.yaml --overwrite   # run them
+#
+# It needs the data of configs/train/plannetx.yaml (`requires`: its datasets, aggregations and runs are
+# steps of this recipe too, done ones are skipped). Starting point: `configs/train/init/plannetx_lu_paper.pt`
+# (+ .json), the paper-distribution model shipped before this round; it is NOT made by this recipe
+# (its JSON records its train_config: a run on a `data/expert` folder of paper-distribution instances
+# that is no longer kept; configs/train/archive/ holds the older recipes). The round drives the
+# synthetic scenario kinds with that model (its own states, seeds away from the benchmark suite's and
+# from plannetx's rounds), labels them with the MPC and fine-tunes on them (twice), on plannetx's
+# aggregated data and on the sampled data, with the settings that worked for plannetx (EMA of the
+# weights, loss-proportional sampling, a low learning rate).
+requires: configs/train/plannetx.yaml
+rounds:
+  - name: round1
+    aggregate:
+      - {out: data/dagger/plannetx_lu_d0_pol, policy: plannetx_lu, checkpoint: configs/train/init/plannetx_lu_paper.pt,
+         n_per_kind: 60, seed: 810000, beta: 0, rng_seed: 81, workers: 2}
+    train:
+      init_from: configs/train/init/plannetx_lu_paper.pt
+      model: plannetx_lu
+      train_data: data/dagger/plannetx_lu_d0_pol,data/dagger/plannetx_lu_d0_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train
+      val_data: data/paper/val,data/wide/val,data/dagger/val_pol
+      test_data: data/wide/test
+      out: runs/plannetx_lu_dagger1
+      width: 256
+      depth: 3
+      project: true
+      lookahead: [1, 2, 3, 4, 6, 8, 10, 13, 16, 20, 25, 30]
+      lr: 0.0001
+      lr_final_factor: 0.03
+      batch_size: 256
+      epochs: 3
+      seed: 11
+      gamma: 0.98
+      threads: 1
+      time_budget_s: 2700
+      ema: 0.999
+      sampling: loss
+      sampling_mix: 0.3
+export: plannetx_ros/models/plannetx_lu.pt

@@ -54,6 +54,15 @@ def _collect_part(args: tuple) -> dict:
     return collect(policy, OcpConfig(), AggregateConfig(**acfg_dict), expert=expert)
 
 
+def config_of(args: argparse.Namespace) -> Any:
+    """The AggregateConfig of the parsed options (also used by `plannetx-ros recipe` to check a folder)."""
+    from ..core.learning.aggregate import AggregateConfig
+
+    kinds = tuple(k.strip() for k in args.kinds.split(",") if k.strip())
+    return AggregateConfig(kinds=kinds, n_per_kind=args.n_per_kind, seed=args.seed, beta=args.beta,
+                           perturb=not args.no_perturb, rng_seed=args.rng_seed)
+
+
 def run(args: argparse.Namespace) -> int:
     import dataclasses
     from pathlib import Path
@@ -62,15 +71,13 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from ..core.config import OcpConfig
-    from ..core.learning.aggregate import AggregateConfig, write_split
+    from ..core.learning.aggregate import write_split
 
     if Path(args.out).exists():
         raise ValueError(f"--out: {args.out} already exists; choose a new folder")
     if args.workers < 1:
         raise ValueError(f"--workers must be >= 1, got {args.workers}")
-    kinds = tuple(k.strip() for k in args.kinds.split(",") if k.strip())
-    acfg = AggregateConfig(kinds=kinds, n_per_kind=args.n_per_kind, seed=args.seed, beta=args.beta,
-                           perturb=not args.no_perturb, rng_seed=args.rng_seed)
+    acfg = config_of(args)
     cfg = OcpConfig()
     # one job per kind and seed block: each has its own rng stream, so the result is the same for any --workers
     block = 10

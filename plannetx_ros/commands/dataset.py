@@ -40,25 +40,32 @@ def _bar(info: dict, split: str) -> None:
     sys.stdout.flush()
 
 
-def run(args: argparse.Namespace) -> int:
-    import functools
-    from pathlib import Path
+def split_configs(args: argparse.Namespace) -> list:
+    """(split, DatasetConfig) of each requested split (also used by `plannetx-ros recipe` to check a folder)."""
+    from ..core.learning.dataset import DatasetConfig
 
-    from ..core.config import OcpConfig
-    from ..core.learning.dataset import DatasetConfig, generate
-    from ..core.planners import make_planner
-
-    cfg = OcpConfig.from_yaml(args.ocp) if args.ocp else OcpConfig()
     sizes = {"train": args.train, "val": args.val, "test": args.test}
     splits = [s.strip() for s in args.splits.split(",") if s.strip()]
     for split in splits:
         if split not in sizes:
             raise ValueError(f"--splits: unknown split {split!r}; valid: train, val, test")
+    return [(split, DatasetConfig(split=split, n_samples=sizes[split], shard_size=args.shard_size, seed=args.seed,
+                                  workers=args.workers, overspeed=args.overspeed, widened=args.widened,
+                                  slack_keep=args.slack_keep)) for split in splits]
+
+
+def run(args: argparse.Namespace) -> int:
+    import functools
+    from pathlib import Path
+
+    from ..core.config import OcpConfig
+    from ..core.learning.dataset import generate
+    from ..core.planners import make_planner
+
+    cfg = OcpConfig.from_yaml(args.ocp) if args.ocp else OcpConfig()
+    configs = split_configs(args)
     print(f"OcpConfig hash {cfg.config_hash()}, seed {args.seed}, {args.workers} worker(s)")
-    for split in splits:
-        dcfg = DatasetConfig(split=split, n_samples=sizes[split], shard_size=args.shard_size,
-                             seed=args.seed, workers=args.workers, overspeed=args.overspeed,
-                             widened=args.widened, slack_keep=args.slack_keep)
+    for split, dcfg in configs:
         t0 = time.perf_counter()
         stats = generate(Path(args.out) / split, cfg, dcfg, progress=lambda i, s=split: _bar(i, s),
                          expert=functools.partial(make_planner, "mpc", warm_start=False), ray_address=args.ray)

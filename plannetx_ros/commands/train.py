@@ -36,10 +36,8 @@ def run(args: argparse.Namespace) -> int:
     import shutil
     from pathlib import Path
 
-    from tqdm import tqdm
-
     from ..core.config import OcpConfig
-    from ..core.learning.train import TrainConfig, train
+    from ..core.learning.train import TrainConfig
 
     overrides: dict[str, Any] = {"model": args.model, "out": args.out, "epochs": args.epochs,
                                  "time_budget_s": args.time_budget, "max_train": args.max_train, "seed": args.seed}
@@ -55,17 +53,38 @@ def run(args: argparse.Namespace) -> int:
     if dst is not None and dst.exists() and not args.overwrite:
         raise ValueError(f"--export: {dst} already exists (pass --overwrite to replace it)")
     if args.config:
+        from ..core.learning.recipe import is_recipe
+
+        if is_recipe(args.config):
+            raise ValueError(f"--config: {args.config} is a whole recipe (datasets, rounds, export); run it with "
+                             f"`plannetx-ros recipe {args.config}`")
         tcfg = TrainConfig.from_yaml(args.config, **overrides)
     else:
         tcfg = TrainConfig(**{k: v for k, v in overrides.items() if v is not None})
     cfg = OcpConfig.from_yaml(args.ocp) if args.ocp else None
-    print(f"training {tcfg.model} -> {tcfg.out}", flush=True)
+    summary = run_training(tcfg, cfg, progress=not args.no_progress)
+    print(json.dumps(summary, indent=1))
+    if dst is not None:
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(Path(tcfg.out) / "best.pt", dst)
+        shutil.copyfile(Path(tcfg.out) / "best.json", dst.with_suffix(".json"))
+        print(f"exported {dst}")
+    return 0
 
+
+def run_training(tcfg: Any, cfg: Any = None, progress: bool = True) -> dict:
+    """Train (or resume) ``tcfg`` (a TrainConfig) with the epoch lines and, if ``progress``, a bar inside
+    each epoch; returns the training summary (also used by `plannetx-ros recipe`)."""
+    from tqdm import tqdm
+
+    from ..core.learning.train import train
+
+    print(f"training {tcfg.model} -> {tcfg.out}", flush=True)
     bar: Optional[tqdm] = None
 
     def on_batch(epoch: int, done: int, n: int) -> None:
         nonlocal bar
-        if args.no_progress:
+        if not progress:
             return
         if bar is None:
             bar = tqdm(total=n, desc=f"epoch {epoch}", unit="inst", leave=False, dynamic_ncols=True)
@@ -80,14 +99,7 @@ def run(args: argparse.Namespace) -> int:
               f"best@{rec['best_epoch']} {rec['wall_s']:.0f}s", flush=True)
 
     try:
-        summary = train(tcfg, cfg, on_epoch=show, on_batch=on_batch)
+        return train(tcfg, cfg, on_epoch=show, on_batch=on_batch)
     finally:
         if bar is not None:
             bar.close()
-    print(json.dumps(summary, indent=1))
-    if dst is not None:
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(Path(tcfg.out) / "best.pt", dst)
-        shutil.copyfile(Path(tcfg.out) / "best.json", dst.with_suffix(".json"))
-        print(f"exported {dst}")
-    return 0

@@ -1,0 +1,324 @@
+"""Training recipes: one YAML that reproduces a shipped model (datasets, DAgger rounds, export).
+
+A recipe file (``configs/train/<name>.yaml``)::
+
+    datasets:                  # `plannetx-ros dataset` runs, its options without the dashes
+      - {out: data/paper, train: 100000, val: 10000, test: 10000, seed: 0, overspeed: true}
+    rounds:                    # in order; a round's aggregations use the previous rounds' runs
+      - name: round1
+        aggregate:             # `plannetx-ros aggregate` runs (options without the dashes)
+          - {out: data/dagger/d0_pol, policy: plannetx, checkpoint: ..., n_per_kind: 60, seed: 100000}
+        train:                 # one TrainConfig (core/learning/train.py), as in `train --config`
+          init_from: configs/train/init/plannetx_paper_1450k.pt
+          out: runs/plannetx_dagger
+          ...
+    export: plannetx_ros/models/plannetx.pt   # the last round's best.pt and best.json are copied here
+    requires: configs/train/plannetx.yaml     # optional: that recipe's steps (not its export) run first
+
+The steps run in that order (datasets, then per round its aggregations and its training, then the
+export). Each step's output is checked against the step before anything runs (:func:`step_status`):
+
+- ``done``: the output exists, was made with the step's options and is complete: the step is skipped;
+- ``resume``: a partial output of the same options (a dataset with missing shards, a training run
+  that stopped early): the step continues it (both commands resume);
+- ``todo``: no output yet;
+- ``mismatch``: the output exists with other options: the recipe refuses to run (nothing is deleted
+  or overwritten; an export over a different file needs ``--overwrite``).
+
+What "the step's options" means per kind: a dataset split's manifest (split, seed, size, shard size,
+sampler options, OcpConfig hash); an aggregation's manifest (``AggregateConfig``, the policy backend
+and its checkpoint path); a training run's ``train_config.json`` (``TrainConfig`` without
+``time_budget_s`` and ``stop_after``, which say where a run stops, not what it computes); an export's
+bytes against the run's ``best.pt``. Two recorded facts cannot be compared and are reported as notes
+instead of refusals: a complete dataset made by another version of the sampler source (the
+fingerprint guards the resumption of partial data, see ``dataset.sampler_fingerprint``), and an
+aggregation made with the default checkpoint (recorded as ``shipped``: which file that was at the time
+is not recorded). Paths compare as written (a checkpoint's content is not hashed).
+"""
+from __future__ import annotations
+
+import dataclasses
+import filecmp
+import json
+import math
+from pathlib import Path
+from typing import Any, Optional
+
+import yaml
+
+from ..config import OcpConfig
+from . import dataset as ds
+from .aggregate import AggregateConfig
+from .train import TrainConfig
+
+STEP_KINDS = ("dataset", "aggregate", "train", "export")
+STATES = ("done", "resume", "todo", "mismatch")
+_TOP = ("requires", "datasets", "rounds", "export")
+_ROUND = ("name", "aggregate", "train")
+
+
+@dataclasses.dataclass(frozen=True)
+class Step:
+    """One step of a recipe. kind: one of ``STEP_KINDS``; out: the folder or file it writes;
+    options: the command's options as written in the recipe (dataset, aggregate), the
+    ``TrainConfig`` as a dict (train) or ``{"from": best.pt}`` (export); round: its round's name."""
+
+    kind: str
+    out: str
+    options: dict
+    round: str = ""
+
+    def __post_init__(self) -> None:
+        if self.kind not in STEP_KINDS:
+            raise ValueError(f"Step.kind must be one of {STEP_KINDS}, got {self.kind!r}")
+        if not isinstance(self.out, str) or not self.out:
+            raise ValueError(f"recipe {self.kind} step: 'out' must be a non-empty path, got {self.out!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Recipe:
+    """A parsed recipe: its steps in order (see the module docstring for the file format)."""
+
+    path: str
+    steps: tuple
+
+    @classmethod
+    def from_yaml(cls, path: str | Path, _seen: Optional[set] = None) -> "Recipe":
+        """Read and validate a recipe file (and the recipes it ``requires``); ValueError naming the bad
+        entry and the valid choices."""
+        p = Path(path)
+        with open(p, encoding="utf-8") as fh:
+            data = yaml.safe_load(fh)
+        if not isinstance(data, dict) or "rounds" not in data:
+            raise ValueError(f"{p}: not a recipe (a mapping with 'rounds', optional 'datasets' and 'export'; "
+                             "a file with a single 'train:' section is run with `plannetx-ros train --config`)")
+        unknown = sorted(set(data) - set(_TOP))
+        if unknown:
+            raise ValueError(f"{p}: unknown recipe key(s) {unknown}; valid keys: {list(_TOP)}")
+        steps: list[Step] = []
+        requires = data.get("requires") or []
+        if isinstance(requires, str):
+            requires = [requires]
+        for req in requires:
+            # another recipe's datasets, aggregations and runs (not its export) come first
+            if Path(req).resolve() == p.resolve() or _seen is not None and Path(req).resolve() in _seen:
+                raise ValueError(f"{p}: 'requires' {req} is circular")
+            sub = cls.from_yaml(req, _seen=(_seen or set()) | {p.resolve()})
+            steps += [st for st in sub.steps if st.kind != "export" and st not in steps]
+        n_required = len(steps)
+        for i, opts in enumerate(data.get("datasets") or []):
+            st = Step("dataset", _out_of(p, f"datasets[{i}]", opts), dict(opts))
+            if st not in steps:   # the same dataset as a required recipe's is made once
+                steps.append(st)
+        rounds = data["rounds"]
+        if not isinstance(rounds, list) or not rounds:
+            raise ValueError(f"{p}: 'rounds' must be a non-empty list of {{name, aggregate, train}}")
+        names: set[str] = set()
+        for i, rnd in enumerate(rounds):
+            if not isinstance(rnd, dict):
+                raise ValueError(f"{p}: rounds[{i}] must be a mapping with keys {list(_ROUND)}")
+            bad = sorted(set(rnd) - set(_ROUND))
+            if bad:
+                raise ValueError(f"{p}: rounds[{i}]: unknown key(s) {bad}; valid keys: {list(_ROUND)}")
+            name = str(rnd.get("name") or f"round{i + 1}")
+            if name in names:
+                raise ValueError(f"{p}: rounds[{i}]: the name {name!r} is used twice")
+            names.add(name)
+            for j, opts in enumerate(rnd.get("aggregate") or []):
+                steps.append(Step("aggregate", _out_of(p, f"rounds[{i}].aggregate[{j}]", opts), dict(opts), name))
+            if not isinstance(rnd.get("train"), dict):
+                raise ValueError(f"{p}: rounds[{i}] ({name}) needs a 'train' section (TrainConfig fields)")
+            tcfg = train_config_of(rnd["train"], f"{p}: rounds[{i}] ({name}).train")
+            steps.append(Step("train", tcfg.out, dataclasses.asdict(tcfg), name))
+        if data.get("export") is not None:
+            dst = data["export"]
+            if not isinstance(dst, str) or not dst.endswith(".pt"):
+                raise ValueError(f"{p}: 'export' must be the destination checkpoint path (…/<name>.pt), got {dst!r}")
+            last = next(s for s in reversed(steps) if s.kind == "train")
+            steps.append(Step("export", dst, {"from": str(Path(last.out) / "best.pt")}, last.round))
+        steps = _needed(steps, n_required)
+        outs = [s.out for s in steps]
+        dup = sorted({o for o in outs if outs.count(o) > 1})
+        if dup:
+            raise ValueError(f"{p}: two steps write the same output {dup} with different options")
+        return cls(str(p), tuple(steps))
+
+
+def step_inputs(step: Step) -> list[str]:
+    """The paths a step reads (data folders, init and policy checkpoints)."""
+    o = step.options
+    if step.kind == "train":
+        data = ",".join(str(o.get(k) or "") for k in ("train_data", "val_data", "test_data"))
+        return [d.strip() for d in data.split(",") if d.strip()] + ([o["init_from"]] if o.get("init_from") else [])
+    if step.kind == "aggregate":
+        return [str(o["checkpoint"])] if o.get("checkpoint") else []
+    if step.kind == "export":
+        return [o["from"]]
+    return []
+
+
+def _needed(steps: list[Step], n_required: int) -> list[Step]:
+    """``steps`` without the required recipes' steps (the first ``n_required``) whose output no later kept
+    step reads: a recipe that ``requires`` another takes its data, not its later rounds."""
+    def provides(step: Step, path: str) -> bool:
+        out, q = Path(step.out), Path(path)
+        return q == out or out in q.parents
+
+    keep = [i >= n_required for i in range(len(steps))]
+    for i in range(len(steps) - 1, -1, -1):
+        if keep[i]:
+            for path in step_inputs(steps[i]):
+                for j in range(i):
+                    if not keep[j] and provides(steps[j], path):
+                        keep[j] = True
+    return [st for st, k in zip(steps, keep) if k]
+
+
+def is_recipe(path: str | Path) -> bool:
+    """Whether a YAML file is a recipe (top-level ``rounds``) rather than a single ``train`` section."""
+    with open(path, encoding="utf-8") as fh:
+        data = yaml.safe_load(fh)
+    return isinstance(data, dict) and "rounds" in data
+
+
+def _out_of(path: Path, where: str, opts: Any) -> str:
+    if not isinstance(opts, dict) or not opts.get("out"):
+        raise ValueError(f"{path}: {where} must be a mapping of options with 'out', got {opts!r}")
+    return str(opts["out"])
+
+
+def train_config_of(section: dict, where: str) -> TrainConfig:
+    """The TrainConfig of a recipe's ``train`` section (the one definition: ``TrainConfig``)."""
+    names = {f.name for f in dataclasses.fields(TrainConfig)}
+    unknown = sorted(set(section) - names)
+    if unknown:
+        raise ValueError(f"{where}: unknown TrainConfig field(s) {unknown}; valid fields: {sorted(names)}")
+    try:
+        return TrainConfig(**section)
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
+
+
+@dataclasses.dataclass(frozen=True)
+class Status:
+    """A step's state (``STATES``) and one line saying why."""
+
+    state: str
+    why: str
+
+
+def dataset_status(split_dir: str | Path, cfg: OcpConfig, dcfg: ds.DatasetConfig) -> Status:
+    """The state of one dataset split folder against the DatasetConfig that would make it."""
+    out = Path(split_dir)
+    mpath = out / "manifest.json"
+    if not mpath.exists():
+        return Status("todo", f"{out}: not made yet") if not out.exists() or not any(out.iterdir()) else \
+            Status("mismatch", f"{out} exists and is not a dataset split (no manifest.json)")
+    with open(mpath, encoding="utf-8") as fh:
+        have = json.load(fh)
+    want = ds._manifest(cfg, dcfg)
+    for key in ("format_version", "split", "seed", "shard_size", "p_change", "p_cutin", "overspeed",
+                "widened", "slack_keep", "ocp_config_hash"):
+        if have.get(key) != want.get(key):
+            return Status("mismatch", f"{out}: existing dataset has {key}={have.get(key)!r}, the recipe asks "
+                                      f"{want.get(key)!r}")
+    # the shards on disk are the data (``dataset.load`` reads them all), whatever size a run was asked
+    extra = [q.name for q in out.glob("shard_*.npz") if int(q.stem.split("_")[1]) >= dcfg.n_shards]
+    if extra:
+        return Status("mismatch", f"{out}: holds {len(extra)} shard(s) beyond the recipe's {dcfg.n_samples} "
+                                  f"instances ({dcfg.n_shards} shards), which training would load too")
+    complete = all(ds._shard_complete(out, i, dcfg.shard_count(i), cfg) for i in range(dcfg.n_shards))
+    note = "" if have.get("sampler") == want["sampler"] else \
+        f" (made by sampler source {have.get('sampler')}, this code's is {want['sampler']})"
+    if complete and have.get("n_samples") != dcfg.n_samples:
+        note += f" (its manifest asks {have.get('n_samples')}: an interrupted larger run)"
+    if complete:
+        return Status("done", f"{out}: {dcfg.n_samples} instances, complete{note}")
+    if note:
+        return Status("mismatch", f"{out}: partial dataset of another sampler source{note}; it cannot be resumed")
+    return Status("resume", f"{out}: partial, the missing shards will be generated")
+
+
+def aggregate_status(out_dir: str | Path, cfg: OcpConfig, acfg: AggregateConfig, policy: str,
+                     checkpoint: Optional[str]) -> Status:
+    """The state of an aggregation folder against the step's AggregateConfig and policy."""
+    out = Path(out_dir)
+    mpath = out / "manifest.json"
+    if not mpath.exists():
+        if out.exists():
+            return Status("mismatch", f"{out} exists without a manifest.json (an interrupted aggregation "
+                                      "writes its manifest last); move it away to collect again")
+        return Status("todo", f"{out}: not collected yet")
+    with open(mpath, encoding="utf-8") as fh:
+        have = json.load(fh)
+    want = {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(acfg).items()}
+    got = have.get("aggregate") or {}
+    for key, val in want.items():
+        if got.get(key) != val:
+            return Status("mismatch", f"{out}: existing aggregation has {key}={got.get(key)!r}, the recipe asks "
+                                      f"{val!r}")
+    if have.get("ocp_config_hash") != cfg.config_hash():
+        return Status("mismatch", f"{out}: made for OcpConfig hash {have.get('ocp_config_hash')}, not "
+                                  f"{cfg.config_hash()}")
+    backend, _, ckpt = str(have.get("policy", "")).partition(":")
+    if backend != policy:
+        return Status("mismatch", f"{out}: driven by policy {backend!r}, the recipe asks {policy!r}")
+    note = ""
+    if policy != "mpc" and ckpt != (checkpoint or "shipped"):
+        if ckpt != "shipped":
+            return Status("mismatch", f"{out}: driven by checkpoint {ckpt}, the recipe asks {checkpoint or 'shipped'}")
+        note = f" (recorded checkpoint 'shipped', the recipe names {checkpoint})"
+    return Status("done", f"{out}: {have.get('n_samples')} instances{note}")
+
+
+def _completed(tcfg: TrainConfig, records: list[dict]) -> bool:
+    if not records:
+        return False
+    last = records[-1]
+    target = min(tcfg.stop_after or tcfg.epochs, tcfg.epochs)
+    return last["epoch"] >= target or bool(tcfg.time_budget_s and last["wall_s"] >= tcfg.time_budget_s)
+
+
+def train_status(tcfg: TrainConfig) -> Status:
+    """The state of a training run folder against the step's TrainConfig."""
+    out = Path(tcfg.out)
+    cpath = out / "train_config.json"
+    if not cpath.exists():
+        if out.exists() and any(out.iterdir()):
+            return Status("mismatch", f"{out} exists and is not a training run (no train_config.json)")
+        return Status("todo", f"{out}: not trained yet")
+    with open(cpath, encoding="utf-8") as fh:
+        stored = {**dataclasses.asdict(TrainConfig()), **json.load(fh)}
+    free = ("time_budget_s", "stop_after")   # where a run stops, not what it computes (train.py: resume)
+    mine = dataclasses.asdict(tcfg)
+    for key in sorted(mine):
+        if key in free:
+            continue
+        a, b = stored.get(key), mine[key]
+        if isinstance(a, list):
+            a = tuple(a)
+        if a != b and not (isinstance(a, float) and isinstance(b, float) and math.isclose(a, b)):
+            return Status("mismatch", f"{out}: existing run has {key}={stored.get(key)!r}, the recipe asks {b!r}")
+    records = []
+    mpath = out / "metrics.jsonl"
+    if mpath.exists():
+        records = [json.loads(line) for line in open(mpath, encoding="utf-8") if line.strip()]
+    if _completed(tcfg, records) and (out / "best.pt").exists():
+        return Status("done", f"{out}: {records[-1]['epoch']} epoch(s), best at epoch {records[-1]['best_epoch']}")
+    return Status("resume", f"{out}: {len(records)} epoch(s) so far, resumed from last.pt" if records else
+                  f"{out}: started, resumed")
+
+
+def export_status(src: str | Path, dst: str | Path) -> Status:
+    """The state of an export (``src`` best.pt copied with its JSON to ``dst``)."""
+    s, d = Path(src), Path(dst)
+    if not d.exists():
+        return Status("todo", f"{d}: not exported yet")
+    if not s.exists():
+        return Status("mismatch", f"{d} exists and {s} is not trained yet; the export would replace it "
+                                  "(pass --overwrite)")
+    same = filecmp.cmp(s, d, shallow=False) and d.with_suffix(".json").exists() and \
+        filecmp.cmp(s.with_suffix(".json"), d.with_suffix(".json"), shallow=False)
+    if same:
+        return Status("done", f"{d}: the same bytes as {s}")
+    return Status("mismatch", f"{d} exists and differs from {s} (pass --overwrite to replace it)")

@@ -1,0 +1,136 @@
+"""`plannetx-ros recipe`: a whole training recipe (dataset, two rounds with an aggregation, export) end to
+end on a tiny budget; a second run skips every step; changed options are refused in one line; the
+shipped recipes parse and name their steps."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from plannetx_ros.cli import main
+from plannetx_ros.core.learning.recipe import Recipe
+
+ROOT = Path(__file__).resolve().parents[1]
+NET = {"model": "plannetx", "width": 16, "depth": 1, "lookahead": [1, 2], "batch_size": 64, "epochs": 1,
+       "threads": 1, "lr": 0.001, "seed": 0}
+
+
+def _recipe(agg_seed: int = 100_000, lr: float = 0.001) -> dict:
+    return {
+        "datasets": [{"out": "data/tiny", "train": 200, "val": 40, "test": 40, "shard_size": 100, "seed": 3}],
+        "rounds": [
+            {"name": "r0", "train": {**NET, "train_data": "data/tiny/train", "val_data": "data/tiny/val",
+                                     "out": "runs/r0"}},
+            {"name": "r1",
+             "aggregate": [{"out": "data/agg", "policy": "plannetx", "checkpoint": "runs/r0/best.pt",
+                            "kinds": "braking", "n_per_kind": 1, "seed": agg_seed, "beta": 0, "rng_seed": 1}],
+             "train": {**NET, "lr": lr, "init_from": "runs/r0/best.pt", "train_data": "data/agg,data/tiny/train",
+                       "val_data": "data/tiny/val", "test_data": "data/tiny/test", "out": "runs/r1"}},
+        ],
+        "export": "models/tiny.pt",
+    }
+
+
+def _write(path: Path, recipe: dict) -> str:
+    path.write_text(yaml.safe_dump(recipe, sort_keys=False), encoding="utf-8")
+    return str(path)
+
+
+def _states(out: str) -> list[str]:
+    return [line.split()[1] for line in out.splitlines() if line.startswith("[")]
+
+
+@pytest.mark.slow
+def test_recipe_end_to_end_resume_and_refusals(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    path = _write(tmp_path / "tiny.yaml", _recipe())
+
+    assert main(["recipe", path, "--dry-run"]) == 0
+    assert _states(capsys.readouterr().out) == ["todo"] * 5
+    assert not (tmp_path / "data").exists() and not (tmp_path / "runs").exists()   # a dry run writes nothing
+
+    assert main(["recipe", path, "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "all 5 steps done" in out
+    man = json.loads((tmp_path / "data/agg/manifest.json").read_text())
+    assert man["policy"] == "plannetx:runs/r0/best.pt" and man["aggregate"]["n_per_kind"] == 1
+    assert man["aggregate"]["kinds"] == ["braking"] and man["n_samples"] > 10
+    r1 = json.loads((tmp_path / "runs/r1/best.json").read_text())
+    assert r1["train_config"]["init_from"] == "runs/r0/best.pt" and r1["metrics"]["epoch"] == 1
+    assert r1["metrics"]["n_train"] == man["n_samples"] + 200
+    assert (tmp_path / "models/tiny.pt").read_bytes() == (tmp_path / "runs/r1/best.pt").read_bytes()
+    assert (tmp_path / "models/tiny.json").read_bytes() == (tmp_path / "runs/r1/best.json").read_bytes()
+
+    # resumed: every step's output matches, nothing runs again
+    stamps = {p: p.stat().st_mtime_ns for p in tmp_path.rglob("*") if p.is_file() and p.name != "tiny.yaml"}
+    assert main(["recipe", path]) == 0
+    out = capsys.readouterr().out
+    assert _states(out) == ["done"] * 5 and "== step" not in out
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
+
+    # another aggregation seed, another learning rate: refused before anything runs, nothing touched
+    for bad, what in ((_recipe(agg_seed=100_001), "existing aggregation has seed=100000, the recipe asks 100001"),
+                      (_recipe(lr=0.002), "existing run has lr=0.001, the recipe asks 0.002")):
+        assert main(["recipe", _write(tmp_path / "bad.yaml", bad)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "refused" in err and what in err, err
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
+
+    # an export over a different file needs --overwrite, and then replaces only that file
+    (tmp_path / "models/tiny.pt").write_bytes(b"not this")
+    assert main(["recipe", path]) == 2
+    assert "models/tiny.pt exists and differs" in capsys.readouterr().err
+    assert main(["recipe", path, "--overwrite"]) == 0
+    capsys.readouterr()
+    assert (tmp_path / "models/tiny.pt").read_bytes() == (tmp_path / "runs/r1/best.pt").read_bytes()
+
+
+def test_recipe_bad_input_is_one_line(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    cases = [
+        ({**_recipe(), "stages": []}, "unknown recipe key(s) ['stages']"),
+        ({"rounds": [{"name": "a", "train": {**NET, "out": "runs/a", "epoch": 3}}]}, "unknown TrainConfig field(s)"),
+        ({"rounds": [{"name": "a", "train": {**NET, "out": "runs/a", "model": "nope"}}]}, "TrainConfig.model"),
+        ({"rounds": [{"name": "a", "aggregate": [{"out": "x", "n_per_kind": 1, "colour": 2}],
+                      "train": {**NET, "out": "runs/a"}}]}, "unknown aggregate option 'colour'"),
+        ({"rounds": [{"name": "a"}]}, "needs a 'train' section"),
+        ({"rounds": [{"name": "a", "train": {**NET, "out": "same"}}, {"name": "b", "train": {**NET, "out": "same"}}]},
+         "two steps write the same output"),
+    ]
+    for recipe, what in cases:
+        assert main(["recipe", _write(tmp_path / "r.yaml", recipe), "--dry-run"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and what in err, err
+    # a whole recipe given to `train --config` says which command runs it
+    assert main(["train", "--config", _write(tmp_path / "r.yaml", _recipe())]) == 2
+    assert "plannetx-ros recipe" in capsys.readouterr().err
+
+
+def test_requires_takes_the_needed_steps_of_another_recipe(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    _write(tmp_path / "base.yaml", _recipe())
+    child = {"requires": "base.yaml",
+             "rounds": [{"name": "c1", "train": {**NET, "train_data": "data/agg", "val_data": "data/tiny/val",
+                                                 "out": "runs/c1"}}],
+             "export": "models/child.pt"}
+    steps = Recipe.from_yaml(_write(tmp_path / "child.yaml", child)).steps
+    # the dataset, round 0 (its policy drives the aggregation) and the aggregation; not base's round 1 or export
+    assert [(s.kind, s.out) for s in steps] == [("dataset", "data/tiny"), ("train", "runs/r0"),
+                                                ("aggregate", "data/agg"), ("train", "runs/c1"),
+                                                ("export", "models/child.pt")]
+
+
+@pytest.mark.parametrize("name", ["plannetx", "plannetx_enc", "plannetx_lu", "bc"])
+def test_shipped_recipes_parse_and_export_their_model(name, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    steps = Recipe.from_yaml(f"configs/train/{name}.yaml").steps
+    assert steps[-1].kind == "export" and steps[-1].out == f"plannetx_ros/models/{name}.pt"
+    trains = [s for s in steps if s.kind == "train"]
+    assert trains[-1].options["model"] == name and steps[-1].options["from"] == f"{trains[-1].out}/best.pt"
+    # the first round starts from a checkpoint in the repository; later rounds from the previous round's best
+    assert Path(trains[0].options["init_from"]).is_file()
+    mine = [s for s in trains if s.options["model"] == name]
+    for prev, nxt in zip(mine, mine[1:]):
+        assert nxt.options["init_from"] == f"{prev.out}/best.pt"
