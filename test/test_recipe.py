@@ -42,7 +42,6 @@ def _states(out: str) -> list[str]:
     return [line.split()[1] for line in out.splitlines() if line.startswith("[")]
 
 
-@pytest.mark.slow
 def test_recipe_end_to_end_resume_and_refusals(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     path = _write(tmp_path / "tiny.yaml", _recipe())
@@ -69,6 +68,17 @@ def test_recipe_end_to_end_resume_and_refusals(tmp_path, monkeypatch, capsys):
     out = capsys.readouterr().out
     assert _states(out) == ["done"] * 5 and "== step" not in out
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
+
+    # a partial output is resumed: a lost shard is generated again (the same data), the rest is skipped
+    shard = tmp_path / "data/tiny/train/shard_00001.npz"
+    shard.unlink()
+    assert main(["recipe", path, "--dry-run"]) == 0
+    assert _states(capsys.readouterr().out) == ["resume"] + ["done"] * 4
+    assert main(["recipe", path]) == 0
+    out = capsys.readouterr().out
+    assert out.count("== step") == 2 and "generated 100 now (1 shards resumed)" in out   # the step and its end
+    stamps[shard] = shard.stat().st_mtime_ns
+    stamps[shard.parent / "manifest.json"] = (shard.parent / "manifest.json").stat().st_mtime_ns
 
     # another aggregation seed, another learning rate: refused before anything runs, nothing touched
     for bad, what in ((_recipe(agg_seed=100_001), "existing aggregation has seed=100000, the recipe asks 100001"),

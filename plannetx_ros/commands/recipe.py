@@ -84,8 +84,12 @@ def _plan(recipe: Any, overwrite: bool) -> list[tuple[Any, Any, str, Any]]:
             args = _command_args("dataset", step.options, where)
             if args.ocp:
                 raise ValueError(f"{where}: the recipe's datasets use the built-in OcpConfig (no 'ocp' option)")
-            parts = [rc.dataset_status(Path(args.out) / split, cfg, dcfg) for split, dcfg in ds_cmd.split_configs(args)]
+            splits = ds_cmd.split_configs(args)
+            parts = [rc.dataset_status(Path(args.out) / split, cfg, dcfg) for split, dcfg in splits]
             states = {p.state for p in parts}
+            # only the splits that are not complete are (re)run
+            todo = ",".join(split for (split, _), part in zip(splits, parts) if part.state != "done")
+            args = argparse.Namespace(**{**vars(args), "splits": todo})
             state = next(s for s in ("mismatch", "resume", "todo", "done") if s in states)
             if state == "todo" and "done" in states:
                 state = "resume"
