@@ -166,4 +166,5 @@ rounds:
       ema: 0.999
       sampling: loss
       sampling_mix: 0.3
+      drop_box_breaking: true   # expert plans that break a box: irreducible for the projected network
 export: plannetx_ros/models/plannetx.pt
