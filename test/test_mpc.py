@@ -379,29 +379,45 @@ def test_a_crossing_solved_only_at_a_reduced_penalty_is_bounded_not_compared(whi
 
 def test_native_bookkeeping_equals_numpy():
     """The C helpers for the branch-and-bound's bookkeeping (crossing stage, violation prefix sums,
-    true hard-row violation) agree with their numpy definitions on random trajectories."""
-    pl = make_planner("mpc", CFG)
-    if pl._lib is None:
+    true hard-row violation), called through their bindings, agree with numpy versions of their
+    definitions on random trajectories."""
+    from plannetx_ros.core.planners import _native
+
+    try:
+        lib = _native.load()
+    except _native.NativeSolverUnavailable:
         pytest.skip("no C compiler: the numpy definitions are the only ones")
+    n, stol = CFG.horizon, 1e-7
+    box_lo = np.array([CFG.v_min, CFG.a_min, CFG.j_min])
+    box_hi = np.array([CFG.v_max, CFG.a_max, CFG.j_max])
     rng = np.random.default_rng(4)
     for i in range(200):
-        X = np.empty((CFG.horizon + 1, 4))
-        X[:, 0] = np.cumsum(rng.uniform(0.0, 8.0, CFG.horizon + 1))
-        X[:, 1] = rng.uniform(-1.0, 40.0, CFG.horizon + 1)
-        X[:, 2] = rng.uniform(-7.0, 5.0, CFG.horizon + 1)
-        X[:, 3] = rng.uniform(-6.0, 6.0, CFG.horizon + 1)
+        X = np.empty((n + 1, 4))
+        X[:, 0] = np.cumsum(rng.uniform(0.0, 8.0, n + 1))
+        X[:, 1] = rng.uniform(-1.0, 40.0, n + 1)
+        X[:, 2] = rng.uniform(-7.0, 5.0, n + 1)
+        X[:, 3] = rng.uniform(-6.0, 6.0, n + 1)
         v1, v2 = rng.uniform(5.0, 40.0, 2)
-        sc = float(X[rng.integers(1, CFG.horizon + 1), 0]) + (0.0 if i % 3 == 0 else rng.uniform(-3.0, 3.0))
-        lim = (v1, v2, sc, "drop" if v2 < v1 else "rise")
-        k, sums = pl._crossing_and_sums(lim, X)
-        assert k == pl._numpy_crossing(lim, X)
-        np.testing.assert_allclose(sums, pl._numpy_violation_sums(lim, X), rtol=1e-12, atol=1e-12)
-        x0 = np.array([X[0, 0], 10.0, 0.0, 0.0])   # a valid start (only the speed limit is read)
-        p = PlanningProblem(x0=x0, lead=None, speed_limit=(v1, v2, sc) if i % 2 else (v1, v1, math.inf))
-        lib, pl._lib = pl._lib, None
-        ref = pl._true_violation(p, X)
-        pl._lib = lib
-        assert pl._true_violation(p, X) == pytest.approx(ref, rel=1e-12, abs=1e-12)
+        sc = float(X[rng.integers(1, n + 1), 0]) + (0.0 if i % 3 == 0 else rng.uniform(-3.0, 3.0))
+        drop = v2 < v1
+        vb, vr, va = min(CFG.v_max, v1), min(CFG.v_max, max(v1, v2)), min(CFG.v_max, v2)
+        sums = np.empty((3, n + 1))
+        k = lib.plx_violation_sums(n, X.ctypes.data, vb, vr, va, sc, 1 if drop else 2, stol, sums.ctypes.data)
+        s, v = X[1:, 0], X[1:, 1]
+        crossed = np.nonzero(s > sc + stol)[0] if drop else np.nonzero(s >= sc - stol)[0]
+        assert k == (crossed[0] + 1 if crossed.size else n + 1)
+        per = np.maximum(v[None] - np.array([[vb], [vr], [va]]), 0.0)
+        per[0 if drop else 2] += np.maximum(s - sc, 0.0) if drop else np.maximum(sc - s, 0.0)
+        ref_sums = np.concatenate([np.zeros((3, 1)), np.cumsum(per, axis=1)], axis=1)
+        np.testing.assert_allclose(sums, ref_sums, rtol=1e-12, atol=1e-12)
+        change = bool(i % 2)
+        vhi = np.where(s < sc - stol, v1, np.where(s > sc + stol, v2, max(v1, v2))) if change else np.full(n, v1)
+        vhi = np.minimum(vhi, CFG.v_max)
+        Y = X[1:, 1:]
+        ref = max((box_lo - Y).max(), (Y[:, 1:] - box_hi[1:]).max(), (v - vhi).max(), 0.0)
+        got = lib.plx_true_violation(n, X.ctypes.data, box_lo.ctypes.data, box_hi.ctypes.data, v1, v2,
+                                     sc if change else 0.0, int(change), stol)
+        assert got == pytest.approx(ref, rel=1e-12, abs=1e-12)
 
 
 def test_native_branch_and_bound_equals_the_python_reference():

@@ -77,9 +77,6 @@ class NumpyEncoder:
         return x
 
 
-_C_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-ffp-contract=fast", "-fassociative-math", "-fno-signed-zeros",
-            "-fno-trapping-math", "-fPIC", "-shared", "-std=c99")   # no -ffast-math: it links crtfastmath.o,
-# which sets flush-to-zero for the whole process
 _C_LIB: Any = None   # the loaded kernel, False once it failed to build, None before the first try
 
 
@@ -89,19 +86,19 @@ def kernel_source() -> str:
 
 
 def _native(source: Optional[str] = None):
-    """The compiled roll-out kernel (built once into the cache by ``core.native``), or None without a
-    compiler. ``source``: another kernel source to build and load instead (A/B benchmarks); it is not
-    kept as the process's kernel."""
+    """The compiled roll-out kernel (built at install time, the variant for this CPU: ``core.native``), or
+    None without one (no compiler). ``source``: another kernel source to build and load instead (A/B
+    benchmarks); it is not kept as the process's kernel."""
     global _C_LIB
     if source is None and _C_LIB is not None:
         return _C_LIB or None
     import ctypes
 
-    from ..native import NativeBuildError, load_library
+    from .. import native
 
     try:
-        lib = load_library("plx_rollout", kernel_source() if source is None else source, _C_FLAGS)
-    except NativeBuildError as exc:
+        lib = native.load("plx_rollout") if source is None else native.load_source("plx_rollout", source)
+    except native.NativeBuildError as exc:
         log.warning("fused C roll-out unavailable (%s); using the numpy roll-out", exc)
         if source is None:
             _C_LIB = False

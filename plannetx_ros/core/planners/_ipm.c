@@ -16,16 +16,19 @@
  * Rows with |b| >= 1e19 (or no lead) are absent.
  */
 #include <math.h>
-#include <stdlib.h>
+#include <stddef.h>
 #include <string.h>
+
+#include "_ipm.h"
 #ifdef PLX_DEBUG
 #include <stdio.h>
 #endif
 
-#define NR 21      /* rows per stage */
-#define NB 8       /* exact-penalty box rows per stage */
-#define NE 10      /* extra variables per stage: sigma[8], zeta, zetaA (last stage only) */
-#define BIG 1e19
+#define NR PLX_NR   /* rows per stage (enum plx_row) */
+#define NB PLX_NB   /* exact-penalty box rows per stage (enum plx_bound) */
+#define NE PLX_NE   /* extra variables per stage: sigma[8], zeta, zetaA (last stage only) */
+#define BIG PLX_BIG
+#define PLX_LANES 8   /* fixed accumulators of the sum reductions (complementarity) */
 
 static const int COMP[NB] = {1, 1, 2, 2, 3, 3, 0, 0};
 static const double SG[NB] = {1, -1, 1, -1, 1, -1, 1, -1};
@@ -41,18 +44,34 @@ typedef struct {
 } prob_t;
 
 /* Flat per-row reductions over all N * NR rows (absent rows: t = 1, lam = 0, c = -1, zero steps).
- * Compiled with reassociation / no signed zeros so that they vectorise; they see finite data
- * (the caller stops on a non-finite residual). */
+ * The max / min reductions are compiled with reassociation (exact in any order: they vectorise);
+ * the sums run in PLX_LANES fixed accumulators combined in a fixed order, without reassociation,
+ * so every build (any ISA, vector width or optimisation level) rounds them alike. They see finite
+ * data (the caller stops on a non-finite residual). */
 #define PLX_VEC __attribute__((optimize("associative-math", "no-signed-zeros", "no-trapping-math", "finite-math-only")))
-static PLX_VEC void residuals(int n, const double *C, const double *T, const double *L, double *prim, double *musum) {
-    double pr = 0.0, ms = 0.0;
+static PLX_VEC double max_residual(int n, const double *C, const double *T) {
+    double pr = 0.0;
     for (int i = 0; i < n; ++i) {
         double r = fabs(C[i] + T[i]);
         pr = r > pr ? r : pr;
-        ms += T[i] * L[i];
     }
-    *prim = pr;
-    *musum = ms;
+    return pr;
+}
+
+/* sum_i (T_i + a DT_i) (L_i + a DL_i) (a = 0: sum T L) in a fixed order */
+static double complementarity(int n, const double *T, const double *DT, const double *L, const double *DL, double a) {
+    double s[PLX_LANES] = {0.0};
+    int i = 0;
+    for (; i + PLX_LANES <= n; i += PLX_LANES)
+        for (int q = 0; q < PLX_LANES; ++q) s[q] += (T[i + q] + a * DT[i + q]) * (L[i + q] + a * DL[i + q]);
+    for (int q = 0; i < n; ++i, ++q) s[q] += (T[i] + a * DT[i]) * (L[i] + a * DL[i]);
+    return ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]));
+}
+
+static void residuals(int n, const double *C, const double *T, const double *L, const double *DT, const double *DL,
+                      double *prim, double *musum) {
+    *prim = max_residual(n, C, T);
+    *musum = complementarity(n, T, DT, L, DL, 0.0);
 }
 
 static PLX_VEC double ratio_test(int n, const double *T, const double *DT, const double *L, const double *DL, double amax) {
@@ -66,10 +85,8 @@ static PLX_VEC double ratio_test(int n, const double *T, const double *DT, const
     return amax;
 }
 
-static PLX_VEC double affine_mu(int n, const double *T, const double *DT, const double *L, const double *DL, double a) {
-    double s = 0.0;
-    for (int i = 0; i < n; ++i) s += (T[i] + a * DT[i]) * (L[i] + a * DL[i]);
-    return s;
+static double affine_mu(int n, const double *T, const double *DT, const double *L, const double *DL, double a) {
+    return complementarity(n, T, DT, L, DL, a);
 }
 
 static void rollout(const prob_t *p, const double *U, double *X) {
@@ -92,15 +109,15 @@ static void rows(const prob_t *p, int k, const double *x, const double *e, doubl
         c[m] = SG[m] * (x[COMP[m]] - b[m]) - e[m];
         c[NB + m] = -e[m];
     }
-    if (act[16]) {
+    if (act[PLX_ROW_BRAKE]) {
         double sl = p->lead[2 * (k - 1)], vl = p->lead[2 * (k - 1) + 1];
-        c[16] = (x[1] * x[1] - vl * vl) / (2.0 * p->ab) + x[1] * p->tb + x[0] - sl - e[8];
-        c[17] = p->dmin + x[0] - sl - e[8];
-        c[18] = -e[8];
+        c[PLX_ROW_BRAKE] = (x[1] * x[1] - vl * vl) / (2.0 * p->ab) + x[1] * p->tb + x[0] - sl - e[PLX_E_ZETA];
+        c[PLX_ROW_GAP] = p->dmin + x[0] - sl - e[PLX_E_ZETA];
+        c[PLX_ROW_ZETA] = -e[PLX_E_ZETA];
     }
-    if (act[19]) {
-        c[19] = x[2] - e[9];
-        c[20] = -x[2] - e[9];
+    if (act[PLX_ROW_AN_HI]) {
+        c[PLX_ROW_AN_HI] = x[2] - e[PLX_E_ZETA_A];
+        c[PLX_ROW_AN_LO] = -x[2] - e[PLX_E_ZETA_A];
     }
 }
 
@@ -109,11 +126,11 @@ static int row_grad(const prob_t *p, int i, const double *x, double *g) {
     g[0] = g[1] = g[2] = g[3] = 0.0;
     if (i < NB) { g[COMP[i]] = SG[i]; return i; }
     if (i < 2 * NB) return i - NB;
-    if (i == 16) { g[0] = 1.0; g[1] = x[1] / p->ab + p->tb; return 8; }
-    if (i == 17) { g[0] = 1.0; return 8; }
-    if (i == 18) return 8;
-    if (i == 19) { g[2] = 1.0; return 9; }
-    g[2] = -1.0; return 9; /* i == 20 */
+    if (i == PLX_ROW_BRAKE) { g[0] = 1.0; g[1] = x[1] / p->ab + p->tb; return PLX_E_ZETA; }
+    if (i == PLX_ROW_GAP) { g[0] = 1.0; return PLX_E_ZETA; }
+    if (i == PLX_ROW_ZETA) return PLX_E_ZETA;
+    if (i == PLX_ROW_AN_HI) { g[2] = 1.0; return PLX_E_ZETA_A; }
+    g[2] = -1.0; return PLX_E_ZETA_A; /* i == PLX_ROW_AN_LO */
 }
 
 static double objective(const prob_t *p, const double *U, const double *X, const double *E) {
@@ -128,8 +145,8 @@ static double objective(const prob_t *p, const double *U, const double *X, const
         const double *e = E + NE * (k - 1);
         const unsigned char *act = p->act + NR * (k - 1);
         for (int m = 0; m < NB; ++m) if (act[m]) f += p->rho * e[m];
-        if (act[16]) f += p->wd * e[8] * e[8];
-        if (act[19]) f += p->waN * e[9] * e[9];
+        if (act[PLX_ROW_BRAKE]) f += p->wd * e[PLX_E_ZETA] * e[PLX_E_ZETA];
+        if (act[PLX_ROW_AN_HI]) f += p->waN * e[PLX_E_ZETA_A] * e[PLX_E_ZETA_A];
     }
     return f;
 }
@@ -137,12 +154,12 @@ static double objective(const prob_t *p, const double *U, const double *X, const
 /* Cost gradient w.r.t. extra variable q at stage k. */
 static inline double egrad(const prob_t *p, int q, double ev) {
     if (q < NB) return p->rho;
-    if (q == 8) return 2.0 * p->wd * ev;
+    if (q == PLX_E_ZETA) return 2.0 * p->wd * ev;
     return 2.0 * p->waN * ev;
 }
 static inline double ehess(const prob_t *p, int q) {
     if (q < NB) return 0.0;
-    if (q == 8) return 2.0 * p->wd;
+    if (q == PLX_E_ZETA) return 2.0 * p->wd;
     return 2.0 * p->waN;
 }
 
@@ -212,8 +229,8 @@ static double dual_bound(const prob_t *p, const double *L, double *wk) {
                 q[COMP[m]] += SG[m] * lm;
                 cst -= SG[m] * lm * b[m];
             }
-            if (a[16]) {
-                double l16 = l[16] > 0.0 ? l[16] : 0.0, l17 = l[17] > 0.0 ? l[17] : 0.0;
+            if (a[PLX_ROW_BRAKE]) {
+                double l16 = l[PLX_ROW_BRAKE] > 0.0 ? l[PLX_ROW_BRAKE] : 0.0, l17 = l[PLX_ROW_GAP] > 0.0 ? l[PLX_ROW_GAP] : 0.0;
                 double sl = p->lead[2 * (k - 1)], vl = p->lead[2 * (k - 1) + 1];
                 Q[5] += l16 / p->ab;
                 q[0] += l16 + l17;
@@ -221,8 +238,8 @@ static double dual_bound(const prob_t *p, const double *L, double *wk) {
                 cst += -l16 * (vl * vl / (2.0 * p->ab) + sl) + l17 * (p->dmin - sl)
                        - (l16 + l17) * (l16 + l17) / (4.0 * p->wd);
             }
-            if (a[19]) {
-                double l19 = l[19] > 0.0 ? l[19] : 0.0, l20 = l[20] > 0.0 ? l[20] : 0.0;
+            if (a[PLX_ROW_AN_HI]) {
+                double l19 = l[PLX_ROW_AN_HI] > 0.0 ? l[PLX_ROW_AN_HI] : 0.0, l20 = l[PLX_ROW_AN_LO] > 0.0 ? l[PLX_ROW_AN_LO] : 0.0;
                 q[2] += l19 - l20;
                 cst -= (l19 + l20) * (l19 + l20) / (4.0 * p->waN);
             }
@@ -254,16 +271,24 @@ static double dual_bound(const prob_t *p, const double *L, double *wk) {
             double lm = l[m] < 0.0 ? 0.0 : (l[m] > p->rho ? p->rho : l[m]);
             f += SG[m] * lm * x[COMP[m]];
         }
-        if (a[16]) {
-            double l16 = l[16] > 0.0 ? l[16] : 0.0, l17 = l[17] > 0.0 ? l[17] : 0.0;
+        if (a[PLX_ROW_BRAKE]) {
+            double l16 = l[PLX_ROW_BRAKE] > 0.0 ? l[PLX_ROW_BRAKE] : 0.0, l17 = l[PLX_ROW_GAP] > 0.0 ? l[PLX_ROW_GAP] : 0.0;
             f += l16 * (x[1] * x[1] / (2.0 * p->ab) + x[1] * p->tb + x[0]) + l17 * x[0];
         }
-        if (a[19]) {
-            double l19 = l[19] > 0.0 ? l[19] : 0.0, l20 = l[20] > 0.0 ? l[20] : 0.0;
+        if (a[PLX_ROW_AN_HI]) {
+            double l19 = l[PLX_ROW_AN_HI] > 0.0 ? l[PLX_ROW_AN_HI] : 0.0, l20 = l[PLX_ROW_AN_LO] > 0.0 ? l[PLX_ROW_AN_LO] : 0.0;
             f += (l19 - l20) * x[2];
         }
     }
     return isfinite(f) ? f : -INFINITY;
+}
+
+/* Doubles of plx_solve's workspace that it zeroes first: the row arrays (5 N NR), Riccati and
+ * stage blocks, extras (3 N NE), 64 spare, and the dual_bound scratch ((N+1) 20 + 7 N). The
+ * initial-control trials use N more after them (plx_work_size). */
+static size_t zeroed_work(int N) {
+    return (size_t)N * NR * 5 + (size_t)N * (16 + 4 + 4 + 3) + (size_t)(N + 1) * 16 + (size_t)N * NE * 3 + 64
+           + (size_t)(N + 1) * 20 + (size_t)N * 7;
 }
 
 /*
@@ -284,11 +309,8 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
     const double loose = 1e-6;   /* accepted when numerics stall (status 3) */
     int status = 1, it = 0, last_loose = 0;
     const int nrow = N * NR;
-    /* workspace */
-    size_t nd = (size_t)nrow * 5 + (size_t)N * (16 + 4 + 4 + 3) + (size_t)(N + 1) * 16 + (size_t)N * NE * 3 + 64
-                + (size_t)(N + 1) * 20 + (size_t)N * 7;
-    /* keep in sync with plx_work_size() below */
-    /* caller-owned workspace (plx_work_size doubles, N * NR bytes) avoids an allocation per solve */
+    /* caller-owned workspace (plx_work_size doubles, N * NR bytes): no allocation in a solve */
+    const size_t nd = zeroed_work(N);
     double *ws_mem = work;
     unsigned char *act = actbuf;
     if (!ws_mem || !act) return 2;
@@ -318,8 +340,8 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
         unsigned char *a = act + NR * (k - 1);
         const double *b = bnd + NB * (k - 1);
         for (int m = 0; m < NB; ++m) if (fabs(b[m]) < BIG) { a[m] = 1; a[NB + m] = 1; m_act += 2; }
-        if (has_lead) { a[16] = a[17] = a[18] = 1; m_act += 3; }
-        if (k == N) { a[19] = a[20] = 1; m_act += 2; }
+        if (has_lead) { a[PLX_ROW_BRAKE] = a[PLX_ROW_GAP] = a[PLX_ROW_ZETA] = 1; m_act += 3; }
+        if (k == N) { a[PLX_ROW_AN_HI] = a[PLX_ROW_AN_LO] = 1; m_act += 2; }
     }
 
     const int primal_only = warm == 2;   /* controls given, slacks and multipliers cold */
@@ -331,15 +353,15 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
         double h = A[1]; /* A[0][1] = t_d */
         double targets[5] = {0.0, -1.0, -2.5, -4.0, -1e3};
         double best_viol = INFINITY;
-        double *Ut = (double *)malloc(sizeof(double) * (size_t)N);
-        for (int ti = 0; ti < 5 && Ut; ++ti) {
+        double *Ut = ws_mem + nd;   /* N doubles past the zeroed part */
+        for (int ti = 0; ti < 5; ++ti) {
             double x[4]; memcpy(x, x0, sizeof x);
             double viol = 0.0;
             for (int k = 0; k < N; ++k) {
                 const double *b = bnd + NB * k;
                 double at = targets[ti];
-                if (fabs(b[3]) < BIG && at < b[3]) at = b[3];
-                double jlo = fabs(b[5]) < BIG ? b[5] : -1e3, jhi = fabs(b[4]) < BIG ? b[4] : 1e3;
+                if (fabs(b[PLX_A_LO]) < BIG && at < b[PLX_A_LO]) at = b[PLX_A_LO];
+                double jlo = fabs(b[PLX_J_LO]) < BIG ? b[PLX_J_LO] : -1e3, jhi = fabs(b[PLX_J_HI]) < BIG ? b[PLX_J_HI] : 1e3;
                 /* release the brake in time to reach v = 0 with a = 0 */
                 if (x[2] < 0 && x[1] <= x[2] * x[2] / (2.0 * jhi) + 1e-9) at = 0.0;
                 double jt = (at - x[2]) / (2.0 * h);
@@ -361,7 +383,6 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
             if (viol < best_viol) { best_viol = viol; memcpy(U, Ut, sizeof(double) * (size_t)N); }
             if (viol <= 0.0) break;
         }
-        free(Ut);
     }
     rollout(&p, U, X);
     /* Starting point. Cold: well-centred slacks (t * lam = mu0 on every row, sigma-rows at their
@@ -405,8 +426,8 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                 bad[i] = a[i] && !fresh[i] && ti * li > thr;
             }
             for (int m = 0; m < NB; ++m) if (bad[m] || bad[NB + m]) fresh[m] = fresh[NB + m] = 1;
-            if (bad[16] || bad[17] || bad[18]) fresh[16] = fresh[17] = fresh[18] = 1;
-            if (bad[19] || bad[20]) fresh[19] = fresh[20] = 1;
+            if (bad[PLX_ROW_BRAKE] || bad[PLX_ROW_GAP] || bad[PLX_ROW_ZETA]) fresh[PLX_ROW_BRAKE] = fresh[PLX_ROW_GAP] = fresh[PLX_ROW_ZETA] = 1;
+            if (bad[PLX_ROW_AN_HI] || bad[PLX_ROW_AN_LO]) fresh[PLX_ROW_AN_HI] = fresh[PLX_ROW_AN_LO] = 1;
         }
         if (!warm) for (int q = 0; q < NE; ++q) e[q] = 0.0;
         for (int m = 0; m < NB; ++m) if (a[m] && (fresh[m] || fresh[NB + m])) {
@@ -414,22 +435,22 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
             e[m] = (g > 0 ? g : 0) + mu0 / p.rho;
             fresh[m] = fresh[NB + m] = 1;
         }
-        if (a[16] && (fresh[16] || fresh[17] || fresh[18])) {
+        if (a[PLX_ROW_BRAKE] && (fresh[PLX_ROW_BRAKE] || fresh[PLX_ROW_GAP] || fresh[PLX_ROW_ZETA])) {
             double sl = lead[2 * (k - 1)], vl = lead[2 * (k - 1) + 1];
             double c1 = (x[1] * x[1] - vl * vl) / (2.0 * p.ab) + x[1] * p.tb + x[0] - sl;
             double c2 = p.dmin + x[0] - sl;
             double cm = c1 > c2 ? c1 : c2;
-            e[8] = (cm > 0 ? cm : 0) + 1.0;
-            fresh[16] = fresh[17] = fresh[18] = 1;
+            e[PLX_E_ZETA] = (cm > 0 ? cm : 0) + 1.0;
+            fresh[PLX_ROW_BRAKE] = fresh[PLX_ROW_GAP] = fresh[PLX_ROW_ZETA] = 1;
         }
-        if (a[19] && (fresh[19] || fresh[20])) { e[9] = fabs(x[2]) + 1.0; fresh[19] = fresh[20] = 1; }
+        if (a[PLX_ROW_AN_HI] && (fresh[PLX_ROW_AN_HI] || fresh[PLX_ROW_AN_LO])) { e[PLX_E_ZETA_A] = fabs(x[2]) + 1.0; fresh[PLX_ROW_AN_HI] = fresh[PLX_ROW_AN_LO] = 1; }
         rows(&p, k, x, e, c);
         for (int i = 0; i < NR; ++i) {
             if (!a[i]) { t[i] = 1.0; l[i] = 0.0; continue; }
             if (fresh[i]) {
                 t[i] = -c[i] > 1e-8 ? -c[i] : 1e-8;
                 l[i] = mu0 / t[i];
-                if (i == 16 || i == 17) { double ld = scal[8] * p.wd * e[8]; if (ld > l[i]) { l[i] = ld; } }
+                if (i == PLX_ROW_BRAKE || i == PLX_ROW_GAP) { double ld = scal[8] * p.wd * e[PLX_E_ZETA]; if (ld > l[i]) { l[i] = ld; } }
             } else {
                 const double muw = 0.3;   /* measured over 1e-5..3: warm IPM iterations mean 15.7 -> 12.9 */
                 t[i] = -c[i] > 1e-6 ? -c[i] : 1e-6;
@@ -468,7 +489,7 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
             double *c = C + NR * (k - 1);
             rows(&p, k, X + 4 * k, E + NE * (k - 1), c);
         }
-        residuals(nrow, C, T, L, &prim, &mu);
+        residuals(nrow, C, T, L, DT, DL, &prim, &mu);
         mu = m_act ? mu / m_act : 0.0;
         /* stationarity via adjoint: pi_N = dL/dx_N, pi_k = dL/dx_k + A^T pi_{k+1}, g_u = 2 wu u + B.pi_{k+1} */
         stat = 0;
@@ -489,15 +510,15 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                     double gs = fabs(p.rho - l[m] - l[NB + m]) - rho_floor;
                     if (gs > stat) stat = gs;
                 }
-                if (a[16]) {
-                    gx[0] += l[16] + l[17];
-                    gx[1] += l[16] * (x[1] / p.ab + p.tb);
-                    double gz = 2.0 * p.wd * e[8] - l[16] - l[17] - l[18];
+                if (a[PLX_ROW_BRAKE]) {
+                    gx[0] += l[PLX_ROW_BRAKE] + l[PLX_ROW_GAP];
+                    gx[1] += l[PLX_ROW_BRAKE] * (x[1] / p.ab + p.tb);
+                    double gz = 2.0 * p.wd * e[PLX_E_ZETA] - l[PLX_ROW_BRAKE] - l[PLX_ROW_GAP] - l[PLX_ROW_ZETA];
                     if (fabs(gz) > stat) stat = fabs(gz);
                 }
-                if (a[19]) {
-                    gx[2] += l[19] - l[20];
-                    double gz = 2.0 * p.waN * e[9] - l[19] - l[20];
+                if (a[PLX_ROW_AN_HI]) {
+                    gx[2] += l[PLX_ROW_AN_HI] - l[PLX_ROW_AN_LO];
+                    double gz = 2.0 * p.waN * e[PLX_E_ZETA_A] - l[PLX_ROW_AN_HI] - l[PLX_ROW_AN_LO];
                     if (fabs(gz) > stat) stat = fabs(gz);
                 }
                 double npi[4];
@@ -518,13 +539,13 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
         for (int k = 0; k < N; ++k) { double g = fabs(2.0 * wu[k] * U[k]); if (g > fscale) fscale = g; }
         for (int k = 1; k <= N; ++k) {
             const double *e = E + NE * (k - 1);
-            double g1 = 2.0 * p.wd * e[8], g2 = 2.0 * p.waN * e[9];
+            double g1 = 2.0 * p.wd * e[PLX_E_ZETA], g2 = 2.0 * p.waN * e[PLX_E_ZETA_A];
             if (g1 > fscale) fscale = g1;
             if (g2 > fscale) fscale = g2;
             /* multipliers of the constraint rows (not the sigma >= 0 rows, which sit near rho) */
             const double *l = L + NR * (k - 1);
             for (int m = 0; m < NB; ++m) if (l[m] > fscale) fscale = l[m];
-            for (int i = 16; i < NR; ++i) if (l[i] > fscale) fscale = l[i];
+            for (int i = PLX_ROW_BRAKE; i < NR; ++i) if (l[i] > fscale) fscale = l[i];
         }
         if (stat <= tol * fscale && prim <= tol && mu <= 0.1 * tol * fscale) { status = 0; break; }
         if (cutoff < INFINITY && it >= 1) {
@@ -560,21 +581,21 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                 int cc = COMP[m];
                 Q[5 * cc] += w[m] * w[NB + m] * h[m];
             }
-            if (a[16]) {
-                double g16[4]; row_grad(&p, 16, x, g16);
+            if (a[PLX_ROW_BRAKE]) {
+                double g16[4]; row_grad(&p, PLX_ROW_BRAKE, x, g16);
                 /* Hessian of the quadratic row: lam / ab on (v, v) */
-                Q[5] += l[16] / p.ab;
-                h[8] = 1.0 / (h[8] + w[16] + w[17] + w[18]);
-                double cs = w[16] * g16[0] + w[17], cv = w[16] * g16[1]; /* coupling (times -1) */
-                Q[0] += w[16] + w[17] - cs * cs * h[8];
-                Q[1] += w[16] * g16[1] - cs * cv * h[8];
+                Q[5] += l[PLX_ROW_BRAKE] / p.ab;
+                h[PLX_E_ZETA] = 1.0 / (h[PLX_E_ZETA] + w[PLX_ROW_BRAKE] + w[PLX_ROW_GAP] + w[PLX_ROW_ZETA]);
+                double cs = w[PLX_ROW_BRAKE] * g16[0] + w[PLX_ROW_GAP], cv = w[PLX_ROW_BRAKE] * g16[1]; /* coupling (times -1) */
+                Q[0] += w[PLX_ROW_BRAKE] + w[PLX_ROW_GAP] - cs * cs * h[PLX_E_ZETA];
+                Q[1] += w[PLX_ROW_BRAKE] * g16[1] - cs * cv * h[PLX_E_ZETA];
                 Q[4] = Q[1];
-                Q[5] += w[16] * g16[1] * g16[1] - cv * cv * h[8];
+                Q[5] += w[PLX_ROW_BRAKE] * g16[1] * g16[1] - cv * cv * h[PLX_E_ZETA];
             }
-            if (a[19]) {
-                h[9] = 1.0 / (h[9] + w[19] + w[20]);
-                double cpl = w[20] - w[19];
-                Q[10] += w[19] + w[20] - cpl * cpl * h[9];
+            if (a[PLX_ROW_AN_HI]) {
+                h[PLX_E_ZETA_A] = 1.0 / (h[PLX_E_ZETA_A] + w[PLX_ROW_AN_HI] + w[PLX_ROW_AN_LO]);
+                double cpl = w[PLX_ROW_AN_LO] - w[PLX_ROW_AN_HI];
+                Q[10] += w[PLX_ROW_AN_HI] + w[PLX_ROW_AN_LO] - cpl * cpl * h[PLX_E_ZETA_A];
             }
         }
         int bad = 0;
@@ -623,22 +644,22 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                         /* q_x += nu sg e_c; Schur: - cpl g / h with cpl = -w sg e_c */
                         q[cc] += SG[m] * nu[m] + w[m] * SG[m] * gq * h[m];
                     }
-                    if (a[16]) {
-                        double g16[4]; row_grad(&p, 16, x, g16);
-                        double gq = egrad(&p, 8, e[8]) - nu[16] - nu[17] - nu[18];
-                        g_e[8] = gq;
-                        q[0] += nu[16] + nu[17];
-                        q[1] += nu[16] * g16[1];
-                        double cs = w[16] + w[17], cv = w[16] * g16[1];
-                        q[0] += cs * gq * h[8];
-                        q[1] += cv * gq * h[8];
+                    if (a[PLX_ROW_BRAKE]) {
+                        double g16[4]; row_grad(&p, PLX_ROW_BRAKE, x, g16);
+                        double gq = egrad(&p, PLX_E_ZETA, e[PLX_E_ZETA]) - nu[PLX_ROW_BRAKE] - nu[PLX_ROW_GAP] - nu[PLX_ROW_ZETA];
+                        g_e[PLX_E_ZETA] = gq;
+                        q[0] += nu[PLX_ROW_BRAKE] + nu[PLX_ROW_GAP];
+                        q[1] += nu[PLX_ROW_BRAKE] * g16[1];
+                        double cs = w[PLX_ROW_BRAKE] + w[PLX_ROW_GAP], cv = w[PLX_ROW_BRAKE] * g16[1];
+                        q[0] += cs * gq * h[PLX_E_ZETA];
+                        q[1] += cv * gq * h[PLX_E_ZETA];
                     }
-                    if (a[19]) {
-                        double gq = egrad(&p, 9, e[9]) - nu[19] - nu[20];
-                        g_e[9] = gq;
-                        q[2] += nu[19] - nu[20];
-                        double cpl = w[20] - w[19];
-                        q[2] -= cpl * gq * h[9];
+                    if (a[PLX_ROW_AN_HI]) {
+                        double gq = egrad(&p, PLX_E_ZETA_A, e[PLX_E_ZETA_A]) - nu[PLX_ROW_AN_HI] - nu[PLX_ROW_AN_LO];
+                        g_e[PLX_E_ZETA_A] = gq;
+                        q[2] += nu[PLX_ROW_AN_HI] - nu[PLX_ROW_AN_LO];
+                        double cpl = w[PLX_ROW_AN_LO] - w[PLX_ROW_AN_HI];
+                        q[2] -= cpl * gq * h[PLX_E_ZETA_A];
                     }
                 }
                 if (k == N) { memcpy(pvec, q, sizeof q); continue; }
@@ -668,12 +689,12 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                     /* h de = -g - cpl.dx, cpl = -w sg e_c */
                     de[m] = (-g_e[m] + w[m] * SG[m] * dx[COMP[m]]) * h[m];
                 }
-                if (a[16]) {
-                    double g16[4]; row_grad(&p, 16, x, g16);
-                    double cdx = (w[16] + w[17]) * dx[0] + w[16] * g16[1] * dx[1];
-                    de[8] = (-g_e[8] + cdx) * h[8];
+                if (a[PLX_ROW_BRAKE]) {
+                    double g16[4]; row_grad(&p, PLX_ROW_BRAKE, x, g16);
+                    double cdx = (w[PLX_ROW_BRAKE] + w[PLX_ROW_GAP]) * dx[0] + w[PLX_ROW_BRAKE] * g16[1] * dx[1];
+                    de[PLX_E_ZETA] = (-g_e[PLX_E_ZETA] + cdx) * h[PLX_E_ZETA];
                 }
-                if (a[19]) de[9] = (-g_e[9] - (w[20] - w[19]) * dx[2]) * h[9];
+                if (a[PLX_ROW_AN_HI]) de[PLX_E_ZETA_A] = (-g_e[PLX_E_ZETA_A] - (w[PLX_ROW_AN_LO] - w[PLX_ROW_AN_HI]) * dx[2]) * h[PLX_E_ZETA_A];
                 /* row steps: dt = -rp - J dz, dl = nu - lam + w J dz (rows by type) */
 #define ROW_STEP(i, jdz_expr) do { \
                     double jdz_ = (jdz_expr); \
@@ -685,15 +706,15 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
                     ROW_STEP(m, SG[m] * dx[COMP[m]] - de[m]);
                     ROW_STEP(NB + m, -de[m]);
                 }
-                if (a[16]) {
-                    ROW_STEP(16, dx[0] + (x[1] / p.ab + p.tb) * dx[1] - de[8]);
-                    ROW_STEP(17, dx[0] - de[8]);
-                    ROW_STEP(18, -de[8]);
-                } else { dt[16] = dl[16] = dt[17] = dl[17] = dt[18] = dl[18] = 0; }
-                if (a[19]) {
-                    ROW_STEP(19, dx[2] - de[9]);
-                    ROW_STEP(20, -dx[2] - de[9]);
-                } else { dt[19] = dl[19] = dt[20] = dl[20] = 0; }
+                if (a[PLX_ROW_BRAKE]) {
+                    ROW_STEP(PLX_ROW_BRAKE, dx[0] + (x[1] / p.ab + p.tb) * dx[1] - de[PLX_E_ZETA]);
+                    ROW_STEP(PLX_ROW_GAP, dx[0] - de[PLX_E_ZETA]);
+                    ROW_STEP(PLX_ROW_ZETA, -de[PLX_E_ZETA]);
+                } else { dt[PLX_ROW_BRAKE] = dl[PLX_ROW_BRAKE] = dt[PLX_ROW_GAP] = dl[PLX_ROW_GAP] = dt[PLX_ROW_ZETA] = dl[PLX_ROW_ZETA] = 0; }
+                if (a[PLX_ROW_AN_HI]) {
+                    ROW_STEP(PLX_ROW_AN_HI, dx[2] - de[PLX_E_ZETA_A]);
+                    ROW_STEP(PLX_ROW_AN_LO, -dx[2] - de[PLX_E_ZETA_A]);
+                } else { dt[PLX_ROW_AN_HI] = dl[PLX_ROW_AN_HI] = dt[PLX_ROW_AN_LO] = dl[PLX_ROW_AN_LO] = 0; }
 #undef ROW_STEP
             }
             /* ratio test over all rows (absent rows have zero steps) */
@@ -727,7 +748,7 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
         const unsigned char *a = act + NR * (k - 1);
         const double *e = E + NE * (k - 1);
         for (int m = 0; m < NB; ++m) if (a[m] && e[m] > max_sigma) max_sigma = e[m];
-        if (a[16] && e[8] > max_zeta) max_zeta = e[8];
+        if (a[PLX_ROW_BRAKE] && e[PLX_E_ZETA] > max_zeta) max_zeta = e[PLX_E_ZETA];
     }
     info[0] = status == 4 ? dual_val : objective(&p, U, X, E);
     info[1] = it;
@@ -741,10 +762,7 @@ int plx_solve(int N, const double *A, const double *B, const double *x0,
 }
 
 /* Doubles of workspace plx_solve needs for horizon N. */
-long plx_work_size(int N) {
-    return (long)N * NR * 5 + (long)N * (16 + 4 + 4 + 3) + (long)(N + 1) * 16 + (long)N * NE * 3 + 64
-           + (long)(N + 1) * 20 + (long)N * 7;
-}
+long plx_work_size(int N) { return (long)zeroed_work(N) + N; }
 
 /* Branch-and-bound helpers (numpy on 30-element arrays cost ~25 us per call; these ~1 us).
  *
@@ -796,16 +814,14 @@ double plx_true_violation(int N, const double *X, const double *box_lo, const do
 /* ------------------------------------------------------------------------------------------------
  * One convex solve with its retries, and the branch-and-bound over the crossing stage.
  *
- * Both take a context of raw addresses built once by the caller (ctx[i], see CTX_* below), so a
- * call passes a handful of integers (ctypes converts ~0.3 us per argument).
+ * Both take the caller's context (plx_ctx in _ipm.h, built once), so a call passes a handful of
+ * integers (ctypes converts ~0.3 us per argument).
  */
-enum { CTX_A, CTX_B, CTX_X0, CTX_WA, CTX_WJ, CTX_WU, CTX_WS, CTX_SCAL, CTX_BND, CTX_LEAD, CTX_U, CTX_E,
-       CTX_T, CTX_L, CTX_X, CTX_WORK, CTX_ACT, CTX_BASE, CTX_LIM, CTX_OPT, CTX_POOL, CTX_LEN };
 
 /* meta of one solve: [status, objective, objective at the configured penalty, penalty used,
  * iterations (all attempts), stationarity, primal residual, max zeta, max sigma, mu, dual-bound
  * evaluations, reserved] */
-#define META 12
+#define META PLX_META
 #define SAFE_STEP_FRACTION 0.99   /* fraction to the boundary of a retry (default 0.999) */
 
 typedef struct {
@@ -815,9 +831,9 @@ typedef struct {
     unsigned char *act;
 } ocp_t;
 
-static ocp_t ocp_from_ctx(void *const *ctx, int N, int max_iter, int has_lead) {
-    ocp_t o = {N, max_iter, has_lead, ctx[CTX_A], ctx[CTX_B], ctx[CTX_X0], ctx[CTX_WA], ctx[CTX_WJ], ctx[CTX_WU],
-               ctx[CTX_WS], ctx[CTX_SCAL], ctx[CTX_LEAD], ctx[CTX_WORK], ctx[CTX_ACT]};
+static ocp_t ocp_from_ctx(const plx_ctx *ctx, int N, int max_iter, int has_lead) {
+    ocp_t o = {N, max_iter, has_lead, ctx->A, ctx->B, ctx->x0, ctx->wa, ctx->wj, ctx->wu,
+               ctx->ws, ctx->scal, ctx->lead, ctx->work, ctx->act};
     return o;
 }
 
@@ -860,12 +876,12 @@ static int convex_solve(const ocp_t *o, const double *bnd, int warm, double cuto
     return st;
 }
 
-/* ConvexOcp.solve: bounds ctx[CTX_BND], iterate in/out ctx[CTX_U..CTX_X]; meta out (META). */
-int plx_convex(void *const *ctx, int N, int max_iter, int has_lead, int warm, double cutoff, int fail_full,
+/* ConvexOcp.solve: bounds ctx->bnd, iterate in/out ctx->U..ctx->X; meta out (META). */
+int plx_convex(const plx_ctx *ctx, int N, int max_iter, int has_lead, int warm, double cutoff, int fail_full,
                double *meta) {
     ocp_t o = ocp_from_ctx(ctx, N, max_iter, has_lead);
-    return convex_solve(&o, ctx[CTX_BND], warm, cutoff, fail_full, ctx[CTX_U], ctx[CTX_E], ctx[CTX_T], ctx[CTX_L],
-                        ctx[CTX_X], meta);
+    return convex_solve(&o, ctx->bnd, warm, cutoff, fail_full, ctx->U, ctx->E, ctx->T, ctx->L,
+                        ctx->X, meta);
 }
 
 /* A solution slot of the branch-and-bound: meta | U (N) | E (N NE) | T (N NR) | L (N NR) |
@@ -902,10 +918,10 @@ static void bnb_bounds(const bnb_t *s, int lo, int hi) {
     memcpy(b, s->base, sizeof(double) * NB * (size_t)N);
     for (int k = 1; k <= N; ++k) {
         double *r = b + NB * (k - 1);
-        if (kind == 0) { r[0] = s->lim[0]; continue; }
-        r[0] = k < lo ? s->lim[0] : (k < hi ? s->lim[1] : s->lim[2]);
-        if (kind == 1 && k < lo) r[6] = s->lim[3];
-        if (kind == 2 && k >= hi) r[7] = s->lim[3];
+        if (kind == 0) { r[PLX_V_HI] = s->lim[0]; continue; }
+        r[PLX_V_HI] = k < lo ? s->lim[0] : (k < hi ? s->lim[1] : s->lim[2]);
+        if (kind == 1 && k < lo) r[PLX_S_HI] = s->lim[3];
+        if (kind == 2 && k >= hi) r[PLX_S_LO] = s->lim[3];
     }
 }
 
@@ -949,27 +965,27 @@ static int bnb_split(int rule, int k, int lo, int hi) {
 /*
  * The global optimum over the crossing stage K = 1..N+1 (MpcPlanner's branch-and-bound, see
  * mpc.py; plan-for-plan the same solves as its Python reference implementation).
- * ctx[CTX_LIM] = [v before, v relaxed, v after, s_change, kind]; ctx[CTX_OPT] = [bnb_rel_tol,
- * branching rule, s tolerance]; ctx[CTX_BASE] the box bounds (N x 8) without speed limit rows.
- * warm: ctx[CTX_U..CTX_L] (contiguous) hold the previous MPC step's solution, shifted here by
+ * ctx->lim = [v before, v relaxed, v after, s_change, kind]; ctx->opt = [bnb_rel_tol,
+ * branching rule, s tolerance]; ctx->base the box bounds (N x 8) without speed limit rows.
+ * warm: ctx->U..ctx->L (contiguous) hold the previous MPC step's solution, shifted here by
  * one stage; k_prev: its crossing one stage earlier (0: none); root_cold: solve the root
  * relaxation cold.
  * out = [found, best slot, K (-1: no change), convex solves, IPM iterations, proven (no range
  * solved only at a reduced penalty could be better), objective, parents reused, seeded].
  * Returns 0, or -1 if the slot pool ran out (cannot happen with plx_pool_size).
  */
-int plx_bnb(void *const *ctx, int N, int max_iter, int has_lead, int warm, int k_prev, int root_cold, int fail_k,
+int plx_bnb(const plx_ctx *ctx, int N, int max_iter, int has_lead, int warm, int k_prev, int root_cold, int fail_k,
             double *out) {
-    const double *opt = ctx[CTX_OPT];
-    bnb_t s = {ocp_from_ctx(ctx, N, max_iter, has_lead), ctx[CTX_BASE], ctx[CTX_LIM], ctx[CTX_BND], ctx[CTX_POOL],
-               (double *)ctx[CTX_POOL] + (size_t)N * (1 + NE + 2 * NR), slot_len(N), 0, 0, fail_k, 0.0};
+    const double *opt = ctx->opt;
+    bnb_t s = {ocp_from_ctx(ctx, N, max_iter, has_lead), ctx->base, ctx->lim, ctx->bnd, ctx->pool,
+               (double *)ctx->pool + (size_t)N * (1 + NE + 2 * NR), slot_len(N), 0, 0, fail_k, 0.0};
     const double rel = opt[0], stol = opt[2];
     const int rule = (int)opt[1], kind = (int)s.lim[4];
     const double rho = s.o.scal[2];
     const int have_warm = warm != 0;
     if (have_warm) {
         /* one stage earlier, the last stage repeated */
-        const double *pU = ctx[CTX_U], *pE = pU + N, *pT = pE + (size_t)NE * N, *pL = pT + (size_t)NR * N;
+        const double *pU = ctx->U, *pE = pU + N, *pT = pE + (size_t)NE * N, *pL = pT + (size_t)NR * N;
         const double *src[4] = {pU, pE, pT, pL};
         const int w[4] = {1, NE, NR, NR};
         double *dst = s.warm0;
@@ -1098,4 +1114,21 @@ int plx_bnb(void *const *ctx, int N, int max_iter, int has_lead, int warm, int k
     out[7] = reused;
     out[8] = seeded;
     return 0;
+}
+
+int plx_layout(long *out, int n) {
+    const long v[] = {
+        (long)sizeof(plx_ctx), (long)offsetof(plx_ctx, A), (long)offsetof(plx_ctx, B), (long)offsetof(plx_ctx, x0),
+        (long)offsetof(plx_ctx, wa), (long)offsetof(plx_ctx, wj), (long)offsetof(plx_ctx, wu),
+        (long)offsetof(plx_ctx, ws), (long)offsetof(plx_ctx, scal), (long)offsetof(plx_ctx, bnd),
+        (long)offsetof(plx_ctx, lead), (long)offsetof(plx_ctx, U), (long)offsetof(plx_ctx, E),
+        (long)offsetof(plx_ctx, T), (long)offsetof(plx_ctx, L), (long)offsetof(plx_ctx, X),
+        (long)offsetof(plx_ctx, work), (long)offsetof(plx_ctx, act), (long)offsetof(plx_ctx, base),
+        (long)offsetof(plx_ctx, lim), (long)offsetof(plx_ctx, opt), (long)offsetof(plx_ctx, pool),
+        PLX_NB, PLX_NR, PLX_NE, PLX_META, PLX_ROW_SIGMA, PLX_ROW_BRAKE, PLX_ROW_GAP, PLX_ROW_ZETA, PLX_ROW_AN_HI,
+        PLX_ROW_AN_LO, PLX_E_ZETA, PLX_E_ZETA_A};
+    int m = (int)(sizeof v / sizeof v[0]);
+    if (m > n) m = n;
+    for (int i = 0; i < m; ++i) out[i] = v[i];
+    return m;
 }

@@ -16,6 +16,7 @@ Engines:
 """
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import logging
 import math
@@ -25,16 +26,15 @@ import numpy as np
 
 from ..config import OcpConfig
 from ..dynamics import discrete_matrices
+from ._native import META as _META
+from ._native import N_EXTRA, N_ROWS, PlxCtx
 
 log = logging.getLogger(__name__)
 
 ABSENT = 1e20          # marks a bound row as absent (anything >= 1e19)
-N_ROWS = 21            # rows per stage in the C layout
-N_EXTRA = 10           # extra variables per stage: 8 L1 slacks, zeta (distance), zetaA (terminal)
 STATUS_TEXT = {0: "converged", 1: "iteration limit", 2: "numerical failure",
                3: "converged to 1e-6 (numerical limit)", 4: "cut off (optimum proven above the cutoff)"}
 CUT_OFF = 4            # status: stopped early, ``objective`` is a dual lower bound above the cutoff
-_META = 12             # doubles of a solve's meta record (META in _ipm.c)
 
 
 @dataclasses.dataclass
@@ -163,20 +163,21 @@ class ConvexOcp:
         self.lim = np.zeros(5)     # plx_bnb: v before, v relaxed, v after, s_change, kind
         self.bnb_opt = np.zeros(3)  # plx_bnb: relative pruning tolerance, branching rule, s tolerance
         self._pool: Optional[np.ndarray] = None   # plx_bnb's slots, allocated on first use (~2 MB)
-        # raw addresses, cached (the buffers live as long as self), in _ipm.c's CTX_* order; one
-        # void* argument instead of ~20 (ctypes converts each argument, ~0.3 us)
+        # the solver context (plx_ctx in _ipm.h): the buffers' addresses (they live as long as self), so
+        # a call passes one pointer instead of ~20 arrays (ctypes converts each argument, ~0.3 us)
         ptr = lambda a: a.ctypes.data  # noqa: E731
-        self._ctx = np.array([ptr(a) for a in (self._Am, self._Bv, self._x0, self.wa, self.wj, self.wu, self.ws,
-                                                self.scal, self._bnd, self._lead, self._U, self._E, self._T, self._L,
-                                                self._X, self._work, self._act, self._base, self.lim, self.bnb_opt)]
-                             + [0], dtype=np.uint64)
-        self._p_ctx, self._p_meta = ptr(self._ctx), ptr(self._meta)
+        self._ctx = PlxCtx(A=ptr(self._Am), B=ptr(self._Bv), x0=ptr(self._x0), wa=ptr(self.wa), wj=ptr(self.wj),
+                           wu=ptr(self.wu), ws=ptr(self.ws), scal=ptr(self.scal), bnd=ptr(self._bnd),
+                           lead=ptr(self._lead), U=ptr(self._U), E=ptr(self._E), T=ptr(self._T), L=ptr(self._L),
+                           X=ptr(self._X), work=ptr(self._work), act=ptr(self._act), base=ptr(self._base),
+                           lim=ptr(self.lim), opt=ptr(self.bnb_opt), pool=None)
+        self._p_ctx, self._p_meta = ctypes.addressof(self._ctx), ptr(self._meta)
 
     def pool(self) -> np.ndarray:
         """plx_bnb's solution slots (allocated once, on first use)."""
         if self._pool is None:
             self._pool = np.zeros(int(self._lib.plx_pool_size(self.n)))
-            self._ctx[-1] = self._pool.ctypes.data
+            self._ctx.pool = self._pool.ctypes.data
         return self._pool
 
     def solve(self, x0: np.ndarray, bounds: np.ndarray, lead: Optional[np.ndarray],
