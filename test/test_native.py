@@ -18,6 +18,7 @@ from plannetx_ros.core.config import OcpConfig
 from plannetx_ros.core.planners import _native
 from plannetx_ros.core.planners.mpc import MpcPlanner
 from plannetx_ros.core.sampling import next_step_problem, sample_problem
+from plannetx_ros.core.types import PlanningProblem
 
 ROOT = Path(__file__).resolve().parents[1]
 CFG = OcpConfig()
@@ -70,12 +71,41 @@ def test_portable_and_optimised_solvers_plan_bit_identically(monkeypatch):
     runs = {}
     for variant in _variants():
         monkeypatch.setenv(native.VARIANT_ENV, variant)
-        runs[variant] = _plans(40)
+        runs[variant] = _plans(100)
     base, *others = runs.values()
     for other in others:
         for (xa, ua, ia, ka), (xb, ub, ib, kb) in zip(base, other):
             assert np.array_equal(xa, xb) and np.array_equal(ua, ub)
             assert (ia, ka) == (ib, kb)
+
+
+GOLDEN = Path(__file__).resolve().parent / "data" / "golden_plans.npz"
+
+
+@pytest.mark.parametrize("variant", _variants() if HAVE_CC else ["casadi"])
+def test_the_mpc_reproduces_the_golden_plans(variant, monkeypatch):
+    """Every plan of test/data/golden_plans.npz (benchmarks/golden_plans.py: sampled, standstill, limit
+    changes, infeasible starts, a crash, a closed-loop chain; cold and warm) again: states and controls
+    within 1e-9, the same IPM iterations, convex solves, crossing stages and statuses."""
+    if variant == "casadi":
+        pytest.skip("no C compiler: the golden plans pin the C solver")
+    monkeypatch.setenv(native.VARIANT_ENV, variant)
+    g = np.load(GOLDEN)
+    assert int(g["horizon"]) == CFG.horizon
+    planner = MpcPlanner(CFG)
+    for i in range(len(g["x0"])):
+        problem = PlanningProblem(x0=g["x0"][i], lead=g["lead"][i] if g["has_lead"][i] else None,
+                                  speed_limit=tuple(g["limit"][i]))
+        if g["reset"][i]:
+            planner.reset()
+        plan = planner.plan(problem)
+        st = plan.status
+        assert (st.iterations, st.convex_solves, st.crossing_stage) == \
+            (g["iterations"][i], g["convex_solves"][i], g["crossing_stage"][i]), f"plan {i}"
+        assert (st.solver_status, st.success, st.fallback_used, st.globally_optimal) == \
+            (g["solver_status"][i], g["success"][i], g["fallback_used"][i], g["globally_optimal"][i]), f"plan {i}"
+        np.testing.assert_allclose(plan.states, g["states"][i], rtol=0, atol=1e-9, err_msg=f"plan {i}")
+        np.testing.assert_allclose(plan.controls, g["controls"][i], rtol=0, atol=1e-9, err_msg=f"plan {i}")
 
 
 def test_variant_choice_and_bad_names(monkeypatch):
