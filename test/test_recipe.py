@@ -113,6 +113,12 @@ def test_recipe_bad_input_is_one_line(tmp_path, monkeypatch, capsys):
         assert main(["recipe", _write(tmp_path / "r.yaml", recipe), "--dry-run"]) == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and what in err, err
+    (tmp_path / "broken.yaml").write_text("rounds: [\n", encoding="utf-8")
+    assert main(["recipe", str(tmp_path / "broken.yaml")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "not valid YAML" in err, err
+    assert main(["recipe", str(tmp_path / "missing.yaml")]) == 2
+    assert "missing.yaml" in capsys.readouterr().err
     # a whole recipe given to `train --config` says which command runs it
     assert main(["train", "--config", _write(tmp_path / "r.yaml", _recipe())]) == 2
     assert "plannetx-ros recipe" in capsys.readouterr().err

@@ -87,8 +87,7 @@ class Recipe:
         """Read and validate a recipe file (and the recipes it ``requires``); ValueError naming the bad
         entry and the valid choices."""
         p = Path(path)
-        with open(p, encoding="utf-8") as fh:
-            data = yaml.safe_load(fh)
+        data = _read_yaml(p)
         if not isinstance(data, dict) or "rounds" not in data:
             raise ValueError(f"{p}: not a recipe (a mapping with 'rounds', optional 'datasets' and 'export'; "
                              "a file with a single 'train:' section is run with `plannetx-ros train --config`)")
@@ -176,9 +175,18 @@ def _needed(steps: list[Step], n_required: int) -> list[Step]:
 
 def is_recipe(path: str | Path) -> bool:
     """Whether a YAML file is a recipe (top-level ``rounds``) rather than a single ``train`` section."""
-    with open(path, encoding="utf-8") as fh:
-        data = yaml.safe_load(fh)
+    data = _read_yaml(Path(path))
     return isinstance(data, dict) and "rounds" in data
+
+
+def _read_yaml(path: Path) -> Any:
+    with open(path, encoding="utf-8") as fh:
+        try:
+            return yaml.safe_load(fh)
+        except yaml.YAMLError as exc:
+            where = getattr(exc, "problem_mark", None)
+            at = f" (line {where.line + 1})" if where is not None else ""
+            raise ValueError(f"{path}: not valid YAML{at}: {getattr(exc, 'problem', None) or exc}") from None
 
 
 def _out_of(path: Path, where: str, opts: Any) -> str:
