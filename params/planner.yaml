@@ -10,5 +10,5 @@
     prepare_planner: ""        # probe: set to a backend name to build it ahead of a switch; succeeds once built
     frame_id: road             # read-only; header.frame_id of plan/controls
     qos_depth: 10              # read-only [1, 10000]
-    executor: single           # read-only; single | multi (the executor that spins the node)
+    executor: direct           # read-only; direct | single | multi (the executor that spins the node)
     executor_threads: 2        # read-only [2, 64]; threads of the multi executor

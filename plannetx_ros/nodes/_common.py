@@ -39,7 +39,7 @@ def declare_ocp(node: Node) -> OcpConfig:
     return OcpConfig(**values)
 
 
-EXECUTORS = ("single", "multi")
+EXECUTORS = ("single", "multi", "direct")  # direct: nodes/_executor.py (reused wait set, synchronous dispatch)
 
 # What a node's construction raises for an invalid configuration: our ValueError, rclpy's parameter
 # type/range errors (``-p name:=value`` of the wrong type or outside the descriptor's range) and
@@ -47,13 +47,18 @@ EXECUTORS = ("single", "multi")
 CONFIG_ERRORS: tuple[type[BaseException], ...] = (ValueError, ParameterException, NameValidationException)
 
 
+def executor_descriptor() -> ParameterDescriptor:
+    """The descriptor of the read-only ``executor`` parameter (a node may declare it with its own default)."""
+    return descriptor("the executor that spins the node: single (rclpy's), direct (rclpy's callbacks with a reused "
+                      "wait set and no Task per callback: the least latency), multi (runs the parameter services "
+                      "beside a long plan)", read_only=True, constraints=f"one of: {', '.join(EXECUTORS)}")
+
+
 def declare_executor(node: Node) -> tuple[str, int]:
-    """Declare the read-only ``executor`` (single | multi) and ``executor_threads`` parameters (unless
+    """Declare the read-only ``executor`` (single | multi | direct) and ``executor_threads`` parameters (unless
     the node declared them) and return their values, validated."""
     if not node.has_parameter("executor"):
-        node.declare_parameter("executor", "single", descriptor(
-            "the executor that spins the node; single answers sooner on a loaded machine, multi runs the "
-            "parameter services beside a long plan", read_only=True, constraints=f"one of: {', '.join(EXECUTORS)}"))
+        node.declare_parameter("executor", "single", executor_descriptor())
     if not node.has_parameter("executor_threads"):
         node.declare_parameter("executor_threads", 2, descriptor("threads of the multi executor", read_only=True,
                                                                  int_range=(2, 64)))
@@ -68,9 +73,11 @@ def run_main(make_node: Callable[..., Node], args: Optional[Sequence[str]] = Non
     """The Jazzy main(): init, build the node, spin it with the executor its ``executor`` parameter names
     (optionally until ``until(node)``), clean shutdown. An invalid configuration (see ``CONFIG_ERRORS``)
     is logged as one line and exits with 2."""
-    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+    from rclpy.executors import Executor, MultiThreadedExecutor, SingleThreadedExecutor
 
     from plannetx_ros.core.threads import limit_blas_threads
+
+    from ._executor import DirectExecutor
 
     limit_blas_threads(1)
     rclpy.init(args=args)
@@ -80,7 +87,8 @@ def run_main(make_node: Callable[..., Node], args: Optional[Sequence[str]] = Non
         node = make_node()
         kind, threads = declare_executor(node)
         # (rclpy.experimental's EventsExecutor does not answer parameter services in Jazzy)
-        executor = SingleThreadedExecutor() if kind == "single" else MultiThreadedExecutor(num_threads=threads)
+        executor: Executor = (SingleThreadedExecutor() if kind == "single" else DirectExecutor() if kind == "direct"
+                              else MultiThreadedExecutor(num_threads=threads))
         executor.add_node(node)
         if until is None:
             executor.spin()

@@ -58,7 +58,7 @@ from plannetx_ros.core.runtime.planner import (
 )
 from plannetx_ros.offline.provenance import planner_provenance
 
-from ._common import declare_ocp, descriptor, run_main
+from ._common import declare_ocp, descriptor, executor_descriptor, run_main
 
 BUILDING_TEXT = "is being built; retry in a moment"
 _DYNAMIC = ("planner", "max_input_age_s", "stale_lead_policy", "missing_lead_policy", "sync_window_s")
@@ -89,6 +89,7 @@ class PlannerNode(Node):
                                             "succeeds once it is built (a probe, switches nothing)"))
         d("frame_id", "road", descriptor("header.frame_id of published trajectories", read_only=True))
         d("qos_depth", 10, descriptor("queue depth of every topic", read_only=True, int_range=(1, 10000)))
+        d("executor", "direct", executor_descriptor())  # the planner's default: least latency (nodes/_executor.py)
         try:
             preload = list(self.get_parameter("preload_planners").value or [])
         except ParameterUninitializedException:
@@ -292,8 +293,9 @@ class PlannerNode(Node):
 
 def main(args: Optional[list[str]] = None) -> int:
     """Console script ``planner`` (``ros2 run plannetx_ros planner``)."""
-    # Single-threaded by default: measured ~1 ms less latency and no multi-second tail compared with
-    # rclpy's MultiThreadedExecutor; switches never build inside a callback (see _validate).
+    # Single-threaded by default (the ``direct`` executor): measured ~1 ms less latency and no multi-second
+    # tail compared with rclpy's MultiThreadedExecutor, and fewer per-callback costs than its
+    # SingleThreadedExecutor (BENCHMARKS.md, ROS latency); switches never build inside a callback (see _validate).
     return run_main(PlannerNode, args)
 
 
