@@ -123,11 +123,65 @@ def test_project_control_keeps_the_boxes(rng):
         assert c.j_min - 1e-9 <= y[3] <= c.j_max + 1e-9  # the jerk box always holds
         assert c.a_min - 1e-9 <= y[2] <= c.a_max + 1e-9  # reachable from inside the boxes (symmetric jerk box)
         free = step(x, u_raw, c.t_d)
-        if np.all((free[2:] >= lo - 1e-12) & (free[2:] <= hi + 1e-12)):
+        reverses = step(x, 0.0, c.t_d)[1] >= 0 > free[1]
+        if np.all((free[2:] >= lo - 1e-12) & (free[2:] <= hi + 1e-12)) and not reverses:
             assert u == u_raw  # nothing to project: unchanged
         else:
             hits += 1
     assert hits > 50  # the draw exercised the clamps
+
+
+def test_project_control_never_reverses_an_ego_that_would_not_reverse_by_itself(rng):
+    """At rest any negative control is raised to 0 (the plan stays at rest); where the free response
+    keeps v >= 0 the next speed is >= 0 unless the jerk box (last) wins; where the free response
+    itself reverses (momentum), only the a, j clamps apply."""
+    from plannetx_ros.core.dynamics import box_limits, discrete_matrices, project_control, step
+
+    c = CFG
+    lo, hi = box_limits(c.a_min, c.a_max, c.j_min, c.j_max)
+    a_d, b_d = discrete_matrices(c.t_d)
+
+    def boxes_only(u, x):   # the a, j clamps alone, written out
+        free = a_d @ x
+        for r in (2, 3):
+            u = min(max(u, (lo[r - 2] - free[r]) / b_d[r]), (hi[r - 2] - free[r]) / b_d[r])
+        return u
+
+    rest = np.array([12.0, 0.0, 0.0, 0.0])
+    assert project_control(-1.5, rest, c.t_d, lo, hi) == 0.0
+    assert project_control(0.7, rest, c.t_d, lo, hi) == pytest.approx(0.7)
+    raised = 0
+    for _ in range(2000):
+        x = np.array([0.0, rng.uniform(0, 0.5), rng.uniform(-1, 0.5), rng.uniform(-1, 1)])
+        u_raw = -abs(rng.normal()) * 100
+        u = project_control(u_raw, x, c.t_d, lo, hi)
+        y = step(x, u, c.t_d)
+        if (a_d @ x)[1] >= 0:
+            assert y[1] >= -1e-9 or y[3] >= c.j_max - 1e-9
+            assert u_raw <= u <= max(0.0, boxes_only(u_raw, x))   # moved up, never past 0 by the rule
+            raised += u > boxes_only(u_raw, x)
+        else:
+            assert u == boxes_only(u_raw, x)
+    assert raised > 30   # the draw exercised the rule
+
+
+def test_projected_rollouts_stay_at_rest_when_the_network_pushes_backwards(tiny):
+    """A network that asks for negative snap at rest: every rendering (torch, numpy, C) keeps the plan
+    at rest (the no-reversal rule of dynamics.project_control), as the MPC's plan at rest does."""
+    torch.manual_seed(3)
+    m = PlanNetX(CFG, 32, 2, lookahead=(1, 7), project=True).eval()
+    with torch.no_grad():
+        m.policy[-1].weight.zero_()
+        m.policy[-1].bias.fill_(-3.0)
+    x0 = np.array([5.0, 0.0, 0.0, 0.0])
+    P = tiny.P[0].copy()
+    with torch.inference_mode():
+        X, U = m(torch.tensor(x0[None], dtype=torch.float32), torch.tensor(P[None], dtype=torch.float32))
+    assert float(U.abs().max()) == 0.0 and float(X[0, :, 1:].abs().max()) == 0.0
+    for f in (fast_model(m, np.float64), fast_model(m, np.float32, native=True)):
+        Xf, Uf = f.plan(x0, P)
+        assert np.all(Uf == 0.0) and np.all(Xf[:, 1:] == 0.0) and np.all(Xf[:, 0] == 5.0)
+        assert f.first_control(x0, P) == 0.0
 
 
 @pytest.mark.parametrize("bias", [2.0, -2.0])  # into the upper and the lower a, j bounds

@@ -67,14 +67,19 @@ def project_control(u: float, x: np.ndarray, t_d: float, lo: np.ndarray, hi: np.
     The next state is A_d x + B_d u with B_d > 0 in every row, so each bound is an interval of u;
     the acceleration clamp comes first, the jerk clamp last, so the jerk box (reachable from any
     state inside it) always holds afterwards and the acceleration box whenever the jerk box allows
-    it (always from inside both boxes when the jerk box is symmetric). No speed clamp: through the
-    triple integrator a one-step speed bound is extremely high-gain (B_d[1] = t_d^3 / 6) and was
-    measured to make plans much worse (test trajectory MSE 0.0147 -> 0.069), while a and j help
-    slightly (0.0147 -> 0.0146). The learned planners use this to keep their plans inside the OCP's
-    hard a, j boxes (torch and C renderings in ``learning.models`` and ``learning.fast``).
+    it (always from inside both boxes when the jerk box is symmetric). Before them, no reversal: where
+    the free response keeps the next speed >= 0, u is raised to at least the control that stops there
+    (at rest, u >= 0; the plan then stays at rest, as the MPC's does). That bound is <= 0 and binds only
+    on a negative control, so it moves u by at most |u|, unlike a general one-step speed bound, which
+    through the triple integrator is extremely high-gain (B_d[1] = t_d^3 / 6: it made plans much worse,
+    test trajectory MSE 0.0147 -> 0.069); where the free response itself reverses, only the learned
+    plan can avoid it. The learned planners use this to keep their plans inside the OCP's hard a, j
+    boxes (torch and C renderings in ``learning.models`` and ``learning.fast``).
     """
     a_d, b_d = discrete_matrices(t_d)
     free = a_d @ np.asarray(x, dtype=np.float64)
+    if free[1] >= 0.0 and u < -free[1] / b_d[1]:
+        u = -free[1] / b_d[1]
     for r in (2, 3):
         low, high = (lo[r - 2] - free[r]) / b_d[r], (hi[r - 2] - free[r]) / b_d[r]
         u = low if u < low else (high if u > high else u)

@@ -291,6 +291,8 @@ class FastPlanNetX:
             s, v, a, j = (a00 * s + a01 * v + a02 * a + a03 * j, a11 * v + a12 * a + a13 * j, a22 * a + a23 * j,
                           a33 * j)
             if box is not None:  # dynamics.project_control, with the free response already computed
+                if v >= 0.0 and u < -v / b1:
+                    u = -v / b1
                 for low, high in (((box[0] - a) / b2, (box[2] - a) / b2), ((box[1] - j) / b3, (box[3] - j) / b3)):
                     u = low if u < low else (high if u > high else u)
             s, v, a, j = s + b0 * u, v + b1 * u, a + b2 * u, j + b3 * u

@@ -138,8 +138,10 @@ class PlanNetX(_Base):
 
     def project_control(self, u: torch.Tensor, free: torch.Tensor, b_d: torch.Tensor) -> torch.Tensor:
         """Torch rendering of ``dynamics.project_control``: u (B,) given the free response
-        free = A_d x (B, 4); the clamps in the order a, j (the last one wins)."""
+        free = A_d x (B, 4); no reversal first, then the clamps in the order a, j (the last one wins)."""
         lo, hi = self.box
+        stop = -free[:, 1] / b_d[1]
+        u = torch.where((free[:, 1] >= 0) & (u < stop), stop, u)
         for r in (2, 3):
             u = torch.clamp(u, (lo[r - 2] - free[:, r]) / b_d[r], (hi[r - 2] - free[:, r]) / b_d[r])
         return u

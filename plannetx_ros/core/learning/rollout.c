@@ -86,11 +86,14 @@ void plx_rollout(int n, int H, int nh, const float *pre, const float *wx, const 
         double y[4];
         for (int r = 0; r < 4; ++r)
             y[r] = A[4 * r] * x[0] + A[4 * r + 1] * x[1] + A[4 * r + 2] * x[2] + A[4 * r + 3] * x[3];
-        if (box)  /* dynamics.project_control: next a, j into [lo, hi] = box[0..1], box[2..3]; j last */
+        if (box) {  /* dynamics.project_control: no reversal, then next a, j into [lo, hi] = box[0..1],
+                       box[2..3]; j last */
+            if (y[1] >= 0.0 && u < -y[1] / B[1]) u = -y[1] / B[1];
             for (int r = 2; r < 4; ++r) {
                 const double low = (box[r - 2] - y[r]) / B[r], high = (box[r] - y[r]) / B[r];
                 u = u < low ? low : (u > high ? high : u);
             }
+        }
         for (int r = 0; r < 4; ++r) y[r] += B[r] * u;
         memcpy(x, y, sizeof x);
         U[k] = u;
