@@ -901,6 +901,7 @@ typedef struct {
     size_t sl;
     int n_slots, n_solves, fail_k;
     double iters;
+    int guess;   /* warm0 holds a primal guess (controls only): a warm solve starts from them */
 } bnb_t;
 
 static double *slot_at(const bnb_t *s, int i) { return s->slots + (size_t)i * s->sl; }
@@ -932,7 +933,8 @@ static int bnb_solve(bnb_t *s, int lo, int hi, int warm, const double *primal, d
     int i = s->n_slots++;
     double *p = slot_at(s, i);
     double *U = SLOT_U(p), *E = U + N, *T = E + NE * N, *L = T + NR * N;
-    if (warm) memcpy(U, s->warm0, sizeof(double) * (size_t)N * (1 + NE + 2 * NR));
+    if (warm && s->guess) { memcpy(U, s->warm0, sizeof(double) * (size_t)N); warm = 2; }
+    else if (warm) memcpy(U, s->warm0, sizeof(double) * (size_t)N * (1 + NE + 2 * NR));
     else if (primal) { memcpy(U, primal, sizeof(double) * (size_t)N); warm = 2; }
     bnb_bounds(s, lo, hi);
     convex_solve(&s->o, s->bnd, warm, cutoff, lo == hi && lo == s->fail_k, U, E, T, L, SLOT_X(p, N), p);
@@ -967,9 +969,11 @@ static int bnb_split(int rule, int k, int lo, int hi) {
  * mpc.py; plan-for-plan the same solves as its Python reference implementation).
  * ctx->lim = [v before, v relaxed, v after, s_change, kind]; ctx->opt = [bnb_rel_tol,
  * branching rule, s tolerance]; ctx->base the box bounds (N x 8) without speed limit rows.
- * warm: ctx->U..ctx->L (contiguous) hold the previous MPC step's solution, shifted here by
- * one stage; k_prev: its crossing one stage earlier (0: none); root_cold: solve the root
- * relaxation cold.
+ * warm: 1 = ctx->U..ctx->L (contiguous) hold the previous MPC step's solution, shifted here by
+ * one stage; k_prev: its crossing one stage earlier (0: none); 2 = ctx->U holds a primal
+ * guess (N controls, e.g. a learned plan's; not shifted): the solves that would start from the
+ * shifted solution start from these controls, slacks and multipliers cold; k_prev: the guess's
+ * crossing stage. root_cold: solve the root relaxation cold.
  * out = [found, best slot, K (-1: no change), convex solves, IPM iterations, proven (no range
  * solved only at a reduced penalty could be better), objective, parents reused, seeded].
  * Returns 0, or -1 if the slot pool ran out (cannot happen with plx_pool_size).
@@ -978,12 +982,15 @@ int plx_bnb(const plx_ctx *ctx, int N, int max_iter, int has_lead, int warm, int
             double *out) {
     const double *opt = ctx->opt;
     bnb_t s = {ocp_from_ctx(ctx, N, max_iter, has_lead), ctx->base, ctx->lim, ctx->bnd, ctx->pool,
-               (double *)ctx->pool + (size_t)N * (1 + NE + 2 * NR), slot_len(N), 0, 0, fail_k, 0.0};
+               (double *)ctx->pool + (size_t)N * (1 + NE + 2 * NR), slot_len(N), 0, 0, fail_k, 0.0,
+               warm == 2};
     const double rel = opt[0], stol = opt[2];
     const int rule = (int)opt[1], kind = (int)s.lim[4];
     const double rho = s.o.scal[2];
     const int have_warm = warm != 0;
-    if (have_warm) {
+    if (s.guess) {
+        memcpy(s.warm0, ctx->U, sizeof(double) * (size_t)N);
+    } else if (have_warm) {
         /* one stage earlier, the last stage repeated */
         const double *pU = ctx->U, *pE = pU + N, *pT = pE + (size_t)NE * N, *pL = pT + (size_t)NR * N;
         const double *src[4] = {pU, pE, pT, pL};

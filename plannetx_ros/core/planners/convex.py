@@ -220,12 +220,15 @@ class ConvexOcp:
             self._U[:], self._E[:], self._T[:], self._L[:] = warm
 
     def branch_and_bound(self, x0: np.ndarray, lead: Optional[np.ndarray], lim: tuple, prev: Optional[ConvexResult],
-                         k_prev: int, root_cold: int, fail_k: int, out: int) -> int:
+                         k_prev: int, root_cold: int, fail_k: int, out: int,
+                         guess: Optional[np.ndarray] = None) -> int:
         """Run ``plx_bnb`` (MpcPlanner's branch-and-bound in C) for x0 (4,) and lead (N, 2) or None.
 
         ``lim`` = (v before, v relaxed, v after, s_change, kind code); ``prev``: the previous MPC
         step's solution (warm start, shifted in C) or None; ``k_prev``: its crossing one stage
-        earlier (0: none); ``out``: address of 9 doubles (see ``plx_bnb``). The caller sets
+        earlier (0: none); ``guess`` (N,): without ``prev``, controls of a guessed plan (a learned
+        one) that the warm solves start from instead (not shifted; ``k_prev`` is then the guess's
+        crossing stage); ``out``: address of 9 doubles (see ``plx_bnb``). The caller sets
         ``bnb_opt`` and calls ``pool()`` once first. Returns plx_bnb's code; the solution is then
         ``slot_result(out[1], ...)``.
         """
@@ -233,10 +236,15 @@ class ConvexOcp:
         if lead is not None:
             self._lead[:] = lead
         self.lim[:] = lim
+        warm = 0
         if prev is not None:
             assert prev.warm is not None   # a warm source is a converged solve, never a cut-off one
             self.set_warm(prev.warm, prev.warm_flat)
-        return self._lib.plx_bnb(self._p_ctx, self.n, self.max_iter, int(lead is not None), int(prev is not None),
+            warm = 1
+        elif guess is not None:
+            self._U[:] = guess
+            warm = 2
+        return self._lib.plx_bnb(self._p_ctx, self.n, self.max_iter, int(lead is not None), warm,
                                  k_prev, root_cold, fail_k, out)
 
     def slot_result(self, slot: int, objective: float) -> ConvexResult:

@@ -41,7 +41,7 @@ import inspect
 import logging
 import math
 import time
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
@@ -56,6 +56,7 @@ log = logging.getLogger(__name__)
 _S_TOL = 1e-7   # m: position tolerance at the change (the closure s <= s_change)
 _BRANCHING = {"crossing": 0, "bisect": 1, "hybrid": 2}   # codes of plx_bnb's rule
 _KIND = {"none": 0, "drop": 1, "rise": 2}
+_GUESS = object()   # _solve: "start from the guess's controls" where the shifted solution would be used
 
 
 class MpcPlanner:
@@ -122,6 +123,7 @@ class MpcPlanner:
             raise ValueError(f"faults must be a SolveFaults, got {type(faults).__name__}")
         self.faults = faults or SolveFaults()
         self._prev: Optional[tuple[ConvexResult, int, list]] = None  # (result, K, x1 planned as floats)
+        self._start = ""   # see last_start
 
     # ------------------------------------------------------------------ public API
     def reset(self) -> None:
@@ -151,14 +153,31 @@ class MpcPlanner:
         lead = None if problem.lead is None else np.ascontiguousarray(problem.lead[1:, :2])
         return self.ocp.solve(problem.x0, self._bounds(self._limits(problem), k, k), lead, cutoff=cutoff)
 
-    def plan(self, problem: PlanningProblem) -> Plan:
+    @property
+    def last_start(self) -> str:
+        """Where the last plan's warm solves started: ``"shifted"`` (the previous MPC step's solution,
+        shifted by one stage), ``"guess"`` (the controls and crossing stage of the ``guess`` passed to
+        :meth:`plan`) or ``"cold"``; ``""`` before the first plan."""
+        return self._start
+
+    def plan(self, problem: PlanningProblem, guess: Optional[Plan] = None) -> Plan:
+        """The globally optimal plan of ``problem``; ValueError on invalid input.
+
+        ``guess``: a plan of the same problem (e.g. a learned planner's, rejected by the plan check) to
+        start from when there is no shifted previous solution (global mode): the root relaxation, the
+        ranges that contain the guess's crossing stage and the incumbent seeded at that stage start
+        from its controls (slacks and multipliers cold). It changes iterations and time only: the
+        branch-and-bound stays global, the plan is the same optimum within the solver's tolerance
+        (``last_start`` says which start was used)."""
         t0 = time.perf_counter()
         cfg = self.config
         problem.check_horizon(cfg.horizon)
+        if guess is not None and not (isinstance(guess, Plan) and guess.controls.shape == (cfg.horizon,)):
+            raise ValueError(f"guess must be a Plan with {cfg.horizon} controls, got {type(guess).__name__}")
         lead = None if problem.lead is None else np.ascontiguousarray(problem.lead[1:, :2])
         try:
             solve = self._solve_native if self._native and self.mode == "global" else self._solve
-            best, k_best, n_solves, iters, exact = solve(problem, lead)
+            best, k_best, n_solves, iters, exact = solve(problem, lead, guess if self.mode == "global" else None)
         except Exception as exc:  # a bug or a native failure must never take the caller down
             log.exception("mpc solve raised")
             return self._fallback(problem, t0, f"solver raised {type(exc).__name__}: {exc}")
@@ -306,10 +325,15 @@ class MpcPlanner:
         # one stage earlier; the last stage repeated (flat per-stage blocks of 1, 10, 21, 21 values)
         return tuple(np.concatenate((a[w:], a[-w:])) for a, w in ((U, 1), (E, 10), (T, 21), (L, 21)))
 
-    def _solve(self, problem: PlanningProblem, lead: Optional[np.ndarray]):
+    def _solve(self, problem: PlanningProblem, lead: Optional[np.ndarray], guess: Optional[Plan] = None):
         n = self.config.horizon
         lim = self._limits(problem)
-        warm = self._warm_for(problem) if self.warm_start else None
+        warm: Any = self._warm_for(problem) if self.warm_start else None
+        # a guess stands in for the shifted solution: a solve handed ``warm`` starts from its controls
+        gu = np.ascontiguousarray(guess.controls) if warm is None and guess is not None else None
+        if gu is not None:
+            warm = _GUESS
+        self._start = "cold" if warm is None else ("guess" if gu is not None else "shifted")
         x0 = problem.x0
         n_solves = 0
         iters = 0
@@ -317,6 +341,8 @@ class MpcPlanner:
 
         def solve(lo: int, hi: int, ws=None, cutoff: float = math.inf, primal=None) -> ConvexResult:
             nonlocal n_solves, iters
+            if ws is _GUESS:
+                ws, primal = None, gu
             r = self.ocp.solve(x0, self._bounds(lim, lo, hi, bnd_buf), lead, ws, cutoff, primal,
                                fail=lo == hi == self.faults.fail_crossing)
             n_solves += 1
@@ -352,7 +378,14 @@ class MpcPlanner:
                             best, k_best, best_obj = r, k, r.objective
             return best, k_best, n_solves, iters, False
 
-        k_prev, root_cold = self._previous_step(warm is not None)
+        if gu is not None:
+            # start at the guess's crossing stage instead of the root relaxation (as after a plan that
+            # violated hard rows; measured on the chain's closed-loop MPC calls, IPM iterations per plan
+            # p95 / mean 97 / 28.3 -> 83 / 25.8 against solving the root from the guess)
+            assert guess is not None
+            k_prev, root_cold = self._guess_crossing(lim, guess), True
+        else:
+            k_prev, root_cold = self._previous_step(warm is not None)
         # best-first branch-and-bound over K in [1, N+1]
         heap: list[tuple[float, int, int, int]] = [(-math.inf, 0, 1, n + 1)]
         open_bounds: list[float] = []   # lower bounds of crossing stages solved only at a reduced penalty
@@ -470,16 +503,24 @@ class MpcPlanner:
         k_prev = (max(kp - 1, 1) if kp <= self.config.horizon else self.config.horizon + 1) if kp > 0 else None
         return k_prev, self._prev[0].max_sigma > 1e-3
 
-    def _solve_native(self, problem: PlanningProblem, lead: Optional[np.ndarray]):
+    def _solve_native(self, problem: PlanningProblem, lead: Optional[np.ndarray], guess: Optional[Plan] = None):
         """``_solve`` (global mode) in C, ``plx_bnb``: the same solves in the same order, without
         ~60 us of Python per convex solve."""
-        v1, v2, sc, kind = self._limits(problem)
+        lim4 = self._limits(problem)
+        v1, v2, sc, kind = lim4
         vmax = self.config.v_max
         lim = (min(vmax, v1), min(vmax, max(v1, v2)), min(vmax, v2), 0.0 if kind == "none" else sc, _KIND[kind])
         prev = self._warm_source(problem) if self.warm_start else None
-        k_prev, root_cold = self._previous_step(prev is not None)
+        gu = None
+        if prev is None and guess is not None:
+            gu = guess.controls
+            k_prev, root_cold = self._guess_crossing(lim4, guess), True
+            self._start = "guess"
+        else:
+            k_prev, root_cold = self._previous_step(prev is not None)
+            self._start = "cold" if prev is None else "shifted"
         rc = self.ocp.branch_and_bound(problem.x0, lead, lim, prev, k_prev or 0, int(root_cold),
-                                       self.faults.fail_crossing, self._p_bnb_out)
+                                       self.faults.fail_crossing, self._p_bnb_out, gu)
         out = self._bnb_out
         if rc != 0:
             raise RuntimeError("branch-and-bound ran out of solution slots")
@@ -487,6 +528,12 @@ class MpcPlanner:
             return None, -1, int(out[3]), int(out[4]), True
         best = self.ocp.slot_result(int(out[1]), float(out[6]))
         return best, int(out[2]), int(out[3]), int(out[4]), bool(out[5])
+
+    def _guess_crossing(self, lim: tuple, guess: Plan) -> Optional[int]:
+        """The crossing stage (1..N+1) of a guessed plan's states; None without a change ahead."""
+        if lim[3] == "none":
+            return None
+        return self._crossing_and_sums(lim, guess.states)[0]
 
     def _still_optimal(self, r: ConvexResult, viol: float, sums: np.ndarray, lo: int, hi: int) -> bool:
         """Whether the parent's relaxed solution r (speed/position-row violation ``viol`` in its own

@@ -6,8 +6,10 @@ The paper names a safety filter as future work; a planner that is put in a car n
    rows (:func:`plannetx_ros.core.constraints.check_plan`: v >= 0, the v/a/j boxes, the speed limit,
    the safety distance within the tolerances of ``core/constraints.py``) -> ``solver_status="network"``;
 2. otherwise the MPC on the same problem (globally optimal; warm-started from its own previous
-   solution when that matches) -> ``solver_status="mpc_<its status>"``; its ``success`` is the MPC's
-   (False where a violation is unavoidable, with the MPC's reason);
+   solution shifted by one stage when that matches, else from the rejected learned plan: the
+   paper's "MPC warm start", ``MpcPlanner.plan(problem, guess=...)``; the status names the start) ->
+   ``solver_status="mpc_<its status>"``; its ``success`` is the MPC's (False where a violation is
+   unavoidable, with the MPC's reason);
 3. otherwise (the MPC failed, or did not answer within ``budget_s``) the braking plan ->
    ``solver_status="braking"``, ``success=False``, ``fallback_used=True``.
 
@@ -35,6 +37,8 @@ from .fallback import braking_plan
 log = logging.getLogger(__name__)
 
 STAGES = ("network", "mpc", "braking")
+_START_TEXT = {"guess": "started from the learned plan", "shifted": "started from its previous solution, shifted",
+               "cold": "cold start"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,7 +74,7 @@ class _MpcWorker:
         self._mpc = mpc
         self._lock = threading.Lock()
         self._wake = threading.Condition(self._lock)
-        self._job: Optional[tuple[PlanningProblem, threading.Event, list]] = None
+        self._job: Optional[tuple[PlanningProblem, Optional[Plan], threading.Event, list]] = None
         self._busy = False
         self._thread = threading.Thread(target=self._run, name="plannetx_safe-mpc", daemon=True)
         self._thread.start()
@@ -79,12 +83,12 @@ class _MpcWorker:
     def busy(self) -> bool:
         return self._busy
 
-    def submit(self, problem: PlanningProblem) -> tuple[threading.Event, list]:
+    def submit(self, problem: PlanningProblem, guess: Optional[Plan]) -> tuple[threading.Event, list]:
         done = threading.Event()
-        box: list = []  # receives the Plan, or the exception the MPC raised
+        box: list = []  # receives (the Plan, the MPC's last_start), or the exception the MPC raised
         with self._lock:
             self._busy = True
-            self._job = (problem, done, box)
+            self._job = (problem, guess, done, box)
             self._wake.notify()
         return done, box
 
@@ -93,10 +97,10 @@ class _MpcWorker:
             with self._lock:
                 while self._job is None:
                     self._wake.wait()
-                problem, done, box = self._job
+                problem, guess, done, box = self._job
                 self._job = None
             try:
-                box.append(self._mpc.plan(problem))
+                box.append((self._mpc.plan(problem, guess=guess), self._mpc.last_start))
             except Exception as exc:  # the MPC never raises on valid input; report it rather than die
                 box.append(exc)
             with self._lock:
@@ -133,12 +137,13 @@ class SafePlanner:
             return self._emit(first, t0, "network", first.status.message, success=True)
         why = f"learned plan rejected ({first.status.message})"
         problem = canonical_problem(problem, self.config)
-        second, late = self._mpc(problem, t0)
-        if second is not None and not second.status.fallback_used:
-            st = second.status
-            return self._emit(second, t0, "mpc", f"{why}; MPC plan: {st.message}", success=st.success,
-                              solver_status=f"mpc_{st.solver_status}")
-        reason = late or f"MPC failed ({second.status.message if second is not None else 'no plan'})"
+        second, late = self._mpc(problem, None if first.status.fallback_used else first, t0)
+        if second is not None and not second[0].status.fallback_used:
+            plan, start = second
+            st = plan.status
+            return self._emit(plan, t0, "mpc", f"{why}; MPC plan ({_START_TEXT.get(start, start)}): {st.message}",
+                              success=st.success, solver_status=f"mpc_{st.solver_status}")
+        reason = late or f"MPC failed ({second[0].status.message if second is not None else 'no plan'})"
         states, controls = braking_plan(self.config, problem.x0)
         status = PlanStatus(planner=self.name, success=False, solver_status="braking",
                             solve_time_s=time.perf_counter() - t0, fallback_used=True,
@@ -147,13 +152,16 @@ class SafePlanner:
         log.warning("%s: %s", self.name, status.message)
         return Plan(states, controls, status)
 
-    def _mpc(self, problem: PlanningProblem, t0: float) -> tuple[Optional[Plan], str]:
-        """(the MPC's plan or None, why there is none: '' when it answered)."""
+    def _mpc(self, problem: PlanningProblem, guess: Optional[Plan],
+             t0: float) -> tuple[Optional[tuple[Plan, str]], str]:
+        """((the MPC's plan, its ``last_start``) or None, why there is none: '' when it answered);
+        ``guess``: the learned plan the MPC starts from when it has no shifted previous solution."""
         if self._worker is None:
-            return self.mpc.plan(problem), ""
+            plan = self.mpc.plan(problem, guess=guess)
+            return (plan, self.mpc.last_start), ""
         if self._worker.busy:
             return None, "MPC still busy with an earlier problem that ran over the budget"
-        done, box = self._worker.submit(problem)
+        done, box = self._worker.submit(problem, guess)
         remaining = self.chain.budget_s - (time.perf_counter() - t0)
         if not done.wait(max(remaining, 0.0)):
             return None, f"MPC did not answer within the budget of {self.chain.budget_s * 1e3:.0f} ms"
