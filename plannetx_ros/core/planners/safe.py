@@ -176,7 +176,8 @@ class SafePlanner:
         st = plan.status
         status = dataclasses.replace(st, planner=self.name, success=success, solver_status=solver_status,
                                      solve_time_s=time.perf_counter() - t0, message=f"stage {stage}: {message}")
-        return Plan._checked(plan.states.copy(), plan.controls.copy(), status)
+        # the stage's arrays are its own fresh, read-only ones (a Plan never changes): shared, not copied
+        return Plan._checked(plan.states, plan.controls, status)
 
 
 def make_plannetx_safe(cfg: OcpConfig, **kwargs: Any) -> SafePlanner:
