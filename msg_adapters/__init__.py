@@ -9,9 +9,11 @@ from .diagnostics import (
                          LOGGER_STATUS_NAME,
                          PLANNER_STATUS_NAME,
                          PLAYER_STATUS_NAME,
+                         diagnostic_cdr,
                          diagnostic_msg,
                          msg_to_diagnostics,
                          msg_to_status,
+                         status_to_cdr,
                          status_to_msg,
 )
 from .speed_limit import SPEED_LIMIT_LABEL, msg_to_speed_limit, speed_limit_to_msg
@@ -36,5 +38,5 @@ __all__ = [
     "plan_to_msgs", "msg_to_plan_states", "msg_to_controls", "msg_stamp_ns", "PlanCdrBuffer", "LeadCdrDecoder",
     "SPEED_LIMIT_LABEL", "speed_limit_to_msg", "msg_to_speed_limit",
     "PLANNER_STATUS_NAME", "PLAYER_STATUS_NAME", "LOGGER_STATUS_NAME", "status_to_msg", "msg_to_status",
-    "diagnostic_msg", "msg_to_diagnostics",
+    "diagnostic_msg", "diagnostic_cdr", "status_to_cdr", "msg_to_diagnostics",
 ]

@@ -8,7 +8,8 @@ last_invalid, plans, switches, last_switch, event (see README "Integrator's guid
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, Optional
+import struct
+from typing import Any, Mapping, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from std_msgs.msg import Header
@@ -19,6 +20,9 @@ from .stamps import ns_to_time, time_to_ns
 from .topics import LOGGER_STATUS_NAME, PLANNER_STATUS_NAME, PLAYER_STATUS_NAME  # noqa: F401  (re-exported)
 
 OK, WARN, ERROR = 0, 1, 2
+_CDR_LE = b"\x00\x01\x00\x00"
+_U32, _STAMP = struct.Struct("<I"), struct.Struct("<iI")
+_PAD = (b"", b"\x00", b"\x00\x00", b"\x00\x00\x00")
 
 
 def _fmt(value: Any) -> str:
@@ -39,9 +43,44 @@ def diagnostic_msg(name: str, stamp_ns: int, level: int, message: str, values: M
     return DiagnosticArray(header=Header(stamp=ns_to_time(stamp_ns)), status=[st])
 
 
-def status_to_msg(status: PlanStatus, stamp_ns: int, backend: str,
-                  extra: Optional[Mapping[str, Any]] = None) -> DiagnosticArray:
-    """The planner's status for one plan (stamp = the ego_state stamp it answers)."""
+def _cdr_strings(parts: list[bytes], size: int, texts: Sequence[str]) -> int:
+    """Append CDR strings (4-byte aligned uint32 length with the NUL, bytes, NUL) to ``parts``; ``size`` is
+    the bytes so far after the 4-byte encapsulation header (alignment counts from there). Returns the new size."""
+    for text in texts:
+        raw = text.encode()
+        pad = -size % 4
+        parts.append(_PAD[pad] + _U32.pack(len(raw) + 1) + raw + b"\x00")
+        size += pad + 5 + len(raw)
+    return size
+
+
+def diagnostic_cdr(name: str, stamp_ns: int, level: int, message: str, values: Mapping[str, Any],
+                   hardware_id: str = "plannetx") -> bytes:
+    """The serialized (CDR, little endian) ``diagnostic_msg(name, stamp_ns, level, message, values,
+    hardware_id)``, for ``Publisher.publish``: the same bytes as rosbags' serializer and the same
+    message after rclpy's deserialization (tested), without building ~25 ``KeyValue`` objects and
+    rclpy's Python-to-C conversion of them on every publish (the planner's per-plan status)."""
+    if level not in (OK, WARN, ERROR, 3):
+        raise ValueError(f"level must be 0 (OK), 1 (WARN), 2 (ERROR) or 3 (STALE), got {level}")
+    stamp = ns_to_time(stamp_ns)
+    # stamp (8), empty frame_id (4 + 1), pad (3), one DiagnosticStatus (4), level (1)
+    parts = [_CDR_LE, _STAMP.pack(stamp.sec, stamp.nanosec), b"\x01\x00\x00\x00\x00\x00\x00\x00",
+             b"\x01\x00\x00\x00", bytes([level])]
+    size = _cdr_strings(parts, 21, (str(name), str(message), str(hardware_id)))
+    pad = -size % 4
+    parts.append(_PAD[pad] + _U32.pack(len(values)))
+    size += pad + 4
+    texts: list[str] = []
+    for k, v in values.items():
+        texts.append(str(k))
+        texts.append(_fmt(v))
+    _cdr_strings(parts, size, texts)
+    return b"".join(parts)
+
+
+def _planner_status(status: PlanStatus, backend: str,
+                    extra: Optional[Mapping[str, Any]]) -> tuple[int, str, dict[str, Any]]:
+    """(level, message, values) of the planner's status for one plan."""
     values: dict[str, Any] = {
         "planner": status.planner, "backend": backend, "success": bool(status.success),
         "solver_status": status.solver_status, "solve_time_s": float(status.solve_time_s),
@@ -52,7 +91,18 @@ def status_to_msg(status: PlanStatus, stamp_ns: int, backend: str,
     level = OK if status.success and not status.fallback_used else WARN
     if status.fallback_used:
         level = ERROR
-    return diagnostic_msg(PLANNER_STATUS_NAME, stamp_ns, level, status.message or status.solver_status, values)
+    return level, status.message or status.solver_status, values
+
+
+def status_to_msg(status: PlanStatus, stamp_ns: int, backend: str,
+                  extra: Optional[Mapping[str, Any]] = None) -> DiagnosticArray:
+    """The planner's status for one plan (stamp = the ego_state stamp it answers)."""
+    return diagnostic_msg(PLANNER_STATUS_NAME, stamp_ns, *_planner_status(status, backend, extra))
+
+
+def status_to_cdr(status: PlanStatus, stamp_ns: int, backend: str, extra: Optional[Mapping[str, Any]] = None) -> bytes:
+    """``status_to_msg`` serialized (see :func:`diagnostic_cdr`)."""
+    return diagnostic_cdr(PLANNER_STATUS_NAME, stamp_ns, *_planner_status(status, backend, extra))
 
 
 def msg_to_diagnostics(msg: Any) -> list[tuple[str, int, str, dict[str, str]]]:

@@ -70,7 +70,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         traj, ctrl = msgs.fill(plan, stamp)
         pub_plan.publish(traj)
         pub_ctrl.publish(ctrl)
-        pub_status.publish(ma.status_to_msg(plan.status, stamp, "relay",
+        pub_status.publish(ma.status_to_cdr(plan.status, stamp, "relay",
                                             {"event": "plan", "latency_s": time.monotonic() - t0}))
 
     node.create_subscription(JointTrajectory, LEAD_PREDICTION, lambda raw: None, qos, raw=True)

@@ -14,7 +14,10 @@ never half-switched.
 Bad input messages are rejected by ``msg_adapters`` (ValueError): logged (throttled), counted,
 reported in ``planner/status``; nothing is planned on them. The lead prediction (31 points) is
 received as raw CDR and read by ``msg_adapters.LeadCdrDecoder`` (~0.1 ms instead of ~0.8 ms for
-rclpy's deserialization and ``msg_to_lead``); any message it declines takes the full path.
+rclpy's deserialization and ``msg_to_lead``); any message it declines takes the full path. Plan,
+controls and status are published as CDR bytes (``msg_adapters.PlanCdrBuffer``, ``status_to_cdr``),
+the plan and controls before the status is built. The node is spun by the ``direct`` executor
+(``nodes/_executor.py``) unless its ``executor`` parameter names another.
 """
 from __future__ import annotations
 
@@ -274,7 +277,7 @@ class PlannerNode(Node):
         extra = dict(decision.report)
         extra.update(self._counters(), event="plan", latency_s=time.monotonic() - t_recv)
         extra.update(self._provenance_of(backend, planner))
-        self.pub_status.publish(ma.status_to_msg(plan.status, stamp, backend, extra))
+        self.pub_status.publish(ma.status_to_cdr(plan.status, stamp, backend, extra))  # serialized here: cheaper
 
     def _provenance_of(self, backend: str, planner: Any) -> dict[str, str]:
         if backend not in self._provenance:
@@ -288,7 +291,7 @@ class PlannerNode(Node):
     def _publish_event(self, event: str, message: str, stamp_ns: int, level: int = WARN) -> None:
         values = {"planner": self.pool.active()[0], "backend": self.pool.active()[0], "event": event}
         values.update(self._counters())
-        self.pub_status.publish(ma.diagnostic_msg(ma.PLANNER_STATUS_NAME, stamp_ns, level, message, values))
+        self.pub_status.publish(ma.diagnostic_cdr(ma.PLANNER_STATUS_NAME, stamp_ns, level, message, values))
 
 
 def main(args: Optional[list[str]] = None) -> int:
