@@ -10,8 +10,8 @@
 # that is no longer kept; configs/train/archive/ holds the older recipes). The round drives the
 # synthetic scenario kinds with that model (its own states, seeds away from the benchmark suite's and
 # from plannetx's rounds), labels them with the MPC and fine-tunes on them (twice), on plannetx's
-# aggregated data and on the sampled data, with the settings that worked for plannetx (EMA of the
-# weights, loss-proportional sampling, a low learning rate).
+# last two aggregations and on the widened sampled data, with the settings that worked for plannetx
+# (EMA of the weights, loss-proportional sampling, a low learning rate).
 requires: configs/train/plannetx.yaml
 rounds:
   - name: round1
@@ -21,7 +21,9 @@ rounds:
     train:
       init_from: configs/train/init/plannetx_lu_paper.pt
       model: plannetx_lu
-      train_data: data/dagger/plannetx_lu_d0_pol,data/dagger/plannetx_lu_d0_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train
+      # its own states twice, then plannetx's latest rounds and the widened data: the first 100 000 (CPU budget)
+      train_data: data/dagger/plannetx_lu_d0_pol,data/dagger/plannetx_lu_d0_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/wide/train
+      max_train: 100000
       val_data: data/paper/val,data/wide/val,data/dagger/val_pol
       test_data: data/wide/test
       out: runs/plannetx_lu_dagger1
@@ -32,11 +34,11 @@ rounds:
       lr: 0.0001
       lr_final_factor: 0.03
       batch_size: 256
-      epochs: 3
+      epochs: 2
       seed: 11
       gamma: 0.98
       threads: 1
-      time_budget_s: 2700
+      time_budget_s: 1200   # stop after the first epoch if it took longer (shared machine)
       ema: 0.999
       sampling: loss
       sampling_mix: 0.3
