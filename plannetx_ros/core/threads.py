@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import os
+import sys
 
 log = logging.getLogger(__name__)
 
@@ -30,4 +31,20 @@ def limit_blas_threads(n: int = 1) -> bool:
     import numpy  # noqa: F401  (the BLAS it loads is what gets limited)
 
     _LIMITER = threadpool_limits(limits=int(n), user_api="blas")
+    return True
+
+
+def limit_torch_threads(n: int = 1) -> bool:
+    """Set torch's intra-op threads to ``n`` if torch is already imported in this process (this never
+    imports it), unless the environment sets a thread count; returns True if torch now uses ``n``.
+
+    torch defaults to one thread per core; for the planners' small tensors the second thread only
+    waits and steals the core another process needs (the int8 backend planned in ~40 ms with one
+    thread and 130-150 ms with two on the loaded 2-core development machine).
+    """
+    torch = sys.modules.get("torch")
+    if torch is None or any(os.environ.get(name) for name in _ENV):
+        return False
+    if torch.get_num_threads() != int(n):
+        torch.set_num_threads(int(n))
     return True

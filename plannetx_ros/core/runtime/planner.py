@@ -17,6 +17,7 @@ import numpy as np
 from ..config import OcpConfig
 from ..planners import available_planners, make_planner
 from ..planners.fallback import braking_plan
+from ..threads import limit_torch_threads
 from ..types import Plan, PlanningProblem, PlanStatus, SpeedLimit
 
 log = logging.getLogger(__name__)
@@ -69,13 +70,16 @@ class BackendPool:
     The initial backend is built in the constructor (ValueError if it cannot be); the ``preload``
     ones in a background thread. ``ensure(name)`` builds on demand (blocking); ``ready(name)``
     never blocks (it starts a background build), so the planner node's parameter validation accepts a
-    switch only once its backend exists and never stalls a cycle.
+    switch only once its backend exists and never stalls a cycle. ``torch_threads``: torch's
+    intra-op threads after each build that loaded torch (``core.threads.limit_torch_threads``; the
+    pool's backends plan one problem at a time; None leaves torch's default).
     """
 
     def __init__(self, cfg: OcpConfig, initial: str, preload: Sequence[str] = (), background: bool = True,
-                 factory: Callable[..., Any] = make_planner) -> None:
+                 factory: Callable[..., Any] = make_planner, torch_threads: Optional[int] = 1) -> None:
         self.cfg = cfg
         self._factory = factory
+        self._torch_threads = torch_threads
         self._built: dict[str, Any] = {}
         self.failed: dict[str, str] = {}
         self._build_lock = threading.Lock()
@@ -125,6 +129,8 @@ class BackendPool:
             except Exception as exc:  # noqa: BLE001 - any backend failure is a reason to reject
                 self.failed[name] = f"{type(exc).__name__}: {exc}"
                 raise ValueError(f"planner {name!r} failed to load: {self.failed[name]}") from None
+            if self._torch_threads is not None:
+                limit_torch_threads(self._torch_threads)
             self._built[name] = planner
             self.failed.pop(name, None)
             log.info("built planner %r in %.2f s", name, time.perf_counter() - t0)
