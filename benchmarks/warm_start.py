@@ -107,7 +107,9 @@ def measure(items: list[tuple[Optional[PlanningProblem], PlanningProblem]], cfg:
     learned_t: list[float] = []
     shifted_used = 0
     paired: dict[str, list] = {s: [] for s in STARTS}   # the three starts where the shifted one exists
-    worst = {"shifted": [0.0, 0.0], "learned": [0.0, 0.0]}   # rel. objective, max |state| difference
+    # rel. objective, max |state| difference; plans that succeed / least-violating ones (unavoidable
+    # violation: the objective carries the exact penalty or the distance slack's weight)
+    worst = {f"{k}_{c}": [0.0, 0.0] for k in ("shifted", "learned") for c in ("success", "violating")}
     for i, (prev, prob) in enumerate(items):
         p = canonical_problem(prob, cfg)
         guess = learned.plan(p)
@@ -133,8 +135,9 @@ def measure(items: list[tuple[Optional[PlanningProblem], PlanningProblem]], cfg:
             if pl.status.fallback_used or ref.status.fallback_used:
                 continue
             rel = abs(pl.status.objective - ref.status.objective) / max(1.0, abs(ref.status.objective))
-            worst[k][0] = max(worst[k][0], rel)
-            worst[k][1] = max(worst[k][1], float(np.abs(pl.states - ref.states).max()))
+            wk = worst[f"{k}_{'success' if ref.status.success else 'violating'}"]
+            wk[0] = max(wk[0], rel)
+            wk[1] = max(wk[1], float(np.abs(pl.states - ref.states).max()))
         if i < timed:
             times["cold"].append(_min_time(partial(cold.plan, p), reps))
             times["learned"].append(_min_time(partial(guessed.plan, p, guess=guess), reps))
@@ -206,7 +209,11 @@ def main(argv: Optional[list[str]] = None) -> int:
                    for tr in chain_traces for t in range(len(tr)) if tr[t][1] != "network"]
     mpc_items = [(tr[t - 1][0] if t > 0 else None, tr[t][0]) for tr in mpc_traces for t in range(1, len(tr))]
     n_chain_all = sum(len(tr) for tr in chain_traces)
-    res: dict[str, Any] = {"machine_speed": speed, "scenarios": len(scenarios),
+    stages = {"network": 0, "mpc": 0, "braking": 0}
+    for tr in chain_traces:
+        for _, st in tr:
+            stages["mpc" if st.startswith("mpc_") else st] = stages.get("mpc" if st.startswith("mpc_") else st, 0) + 1
+    res: dict[str, Any] = {"machine_speed": speed, "scenarios": len(scenarios), "chain_stages": stages,
                            "chain_mpc_calls": len(chain_items), "chain_plans": n_chain_all}
     learned = chain.learned
     for name, items in (("chain", spread(chain_items)), ("mpc_loop", spread(mpc_items))):
@@ -225,7 +232,7 @@ def main(argv: Optional[list[str]] = None) -> int:
 
 
 def _print(res: dict[str, Any]) -> None:
-    print(f"chain: the MPC answered {res['chain_mpc_calls']} of {res['chain_plans']} plans")
+    print(f"chain: {res['chain_plans']} plans by stage {res['chain_stages']}")
     print("| set | start | problems | IPM iterations median / p95 / mean | time [ms] median / p95 |")
     print("|---|---|---|---|---|")
     for name in ("chain", "mpc_loop"):

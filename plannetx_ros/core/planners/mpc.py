@@ -19,8 +19,10 @@ the range is split at the relaxed solution's own crossing stage (kept at least a
 range from either end, so the depth stays logarithmic), or around the incumbent's K when the
 range contains it (that P(K) is solved). Best-first with the incumbent seeded from the previous
 MPC step's K (shifted by one stage) or from the root relaxation's crossing; after a plan that
-had to violate hard rows the search starts at the previous K instead of the root relaxation. A
-cold convex solve starts from the incumbent's controls. The loop runs in C (``plx_bnb``);
+had to violate hard rows the search starts at the previous K instead of the root relaxation. Without
+a previous step, a guessed plan (``plan(problem, guess=...)``: the learned plan, the paper's "MPC warm
+start") takes its place: the search starts at the guess's K, from its controls. A cold convex solve
+starts from the incumbent's controls. The loop runs in C (``plx_bnb``);
 ``_solve`` is its Python reference (the same solves in the same order). Every convex solve is a
 Riccati interior-point solve converged to 1e-8 (KKT); with an incumbent, a solve stops as soon
 as a Lagrangian dual bound proves its optimum above it (a valid lower bound at every iterate,
