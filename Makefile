@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: venv test test-fast lint demo bench clean
+.PHONY: venv test test-fast lint check-native demo bench clean
 
 # torch's CPU build: the PyTorch CPU index serves the pinned version as a +cpu wheel, which pip prefers
 # over PyPI's CUDA-dependent wheel of the same version. `make TORCH_INDEX=` uses the default indexes only.
@@ -34,6 +34,16 @@ test-fast: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
+
+# the solver and roll-out tests against ASan/UBSan builds of both C libraries (built into a temporary
+# cache; the sanitizer runtime preloaded into Python, whose own allocations leak by design)
+SAN_TESTS := test/test_native.py test/test_mpc.py test/test_models_learning.py::test_native_kernel_equals_numpy \
+	test/test_models_learning.py::test_projected_rollout_renderings_agree \
+	test/test_models_learning.py::test_projected_rollouts_stay_at_rest_when_the_network_pushes_backwards
+check-native: $(STAMP)
+	PLANNETX_NATIVE_VARIANT=sanitize PLANNETX_CACHE_DIR=$$(mktemp -d) ROS_LOG_DIR=$$(mktemp -d) \
+	ASAN_OPTIONS=detect_leaks=0 UBSAN_OPTIONS=print_stacktrace=1 LD_PRELOAD=$$($${CC:-gcc} -print-file-name=libasan.so) \
+	$(PY) -m pytest -q -p no:cacheprovider -m "not slow" $(SAN_TESTS)
 
 demo: $(STAMP)
 	$(VENV)/bin/plannetx-ros demo --out demo_out --overwrite

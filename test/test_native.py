@@ -27,10 +27,12 @@ needs_cc = pytest.mark.skipif(not HAVE_CC, reason="no C compiler: no C library t
 
 
 def _variants() -> list[str]:
-    """The solver variants this CPU runs (the baseline, and the optimised one where the CPU has it)."""
+    """The solver variants this CPU runs (the baseline, and the optimised one where the CPU has it), and
+    the ASan/UBSan build under ``make check-native`` (PLANNETX_NATIVE_VARIANT=sanitize)."""
     lib = native.LIBRARIES["plx_ipm"]
     have = native.cpu_flags()
-    return [native.BASELINE] + [v for v in lib.variants if native.VARIANTS[v].cpu_flags <= have]
+    out = [native.BASELINE] + [v for v in lib.variants if native.VARIANTS[v].cpu_flags <= have]
+    return out + ["sanitize"] * (os.environ.get(native.VARIANT_ENV) == "sanitize")
 
 
 @needs_cc
@@ -112,8 +114,9 @@ def test_variant_choice_and_bad_names(monkeypatch):
     """auto takes the best variant the CPU runs; baseline forces the portable one; a bad name or a level
     the CPU lacks is one ValueError naming the choices / what is missing."""
     lib = native.LIBRARIES["plx_ipm"]
+    best = _variants()[-1 - (os.environ.get(native.VARIANT_ENV) == "sanitize")]
     monkeypatch.delenv(native.VARIANT_ENV, raising=False)
-    assert native.choose_variant(lib) == _variants()[-1]
+    assert native.choose_variant(lib) == best
     monkeypatch.setenv(native.VARIANT_ENV, "baseline")
     assert native.choose_variant(lib) == "baseline"
     monkeypatch.setenv(native.VARIANT_ENV, "turbo")
