@@ -119,3 +119,34 @@ def test_shipped_pruned_artefact_is_small():
     comp = meta["compression"]
     assert comp["removed_fraction"] >= 0.9 and comp["width"] < comp["source_width"]
     assert path.stat().st_size < 5e6
+
+
+def test_prune_steps_resume_from_their_run_folders(tmp_path, source, data):
+    """With a work_dir each step's fine-tuning is a train.train run folder: a second run of the same
+    recipe finds every step complete and makes the same model without training again."""
+    pcfg = PruneConfig(target_removed=0.9, steps=2, epochs_per_step=1, final_epochs=1, batch_size=16, seed=0,
+                       work_dir=str(tmp_path / "steps"))
+    first = prune_checkpoint(source, tmp_path / "a.pt", pcfg, train_data=data, val_data=data.subset(16))
+    folders = sorted(p.name for p in (tmp_path / "steps").iterdir())
+    assert folders == [f"step{i}_w{w}" for i, w in enumerate(first["widths"], start=1)]
+    assert all((tmp_path / "steps" / f / "best.pt").exists() for f in folders)
+    epochs: list[dict] = []
+    prune_checkpoint(source, tmp_path / "b.pt", pcfg, train_data=data, val_data=data.subset(16),
+                     on_epoch=epochs.append)
+    assert epochs == []  # nothing left to train
+    a, _ = load_checkpoint(tmp_path / "a.pt", CFG)
+    b, _ = load_checkpoint(tmp_path / "b.pt", CFG)
+    for (ka, va), (kb, vb) in zip(a.state_dict().items(), b.state_dict().items()):
+        assert ka == kb and torch.equal(va, vb)
+
+
+def test_train_refuses_a_given_model_of_other_arguments(tmp_path, data):
+    from plannetx_ros.core.learning.train import TrainConfig, train
+
+    tcfg = TrainConfig(model="plannetx", width=12, depth=3, lookahead=(2,), epochs=1, batch_size=16,
+                       out=str(tmp_path / "run"))
+    with pytest.raises(ValueError, match="does not match the training config"):
+        train(tcfg, CFG, train_data=data, val_data=data.subset(8),
+              model=PlanNetX(CFG, width=10, depth=3, lookahead=(2,)))
+    with pytest.raises(ValueError, match="PruneConfig.sampling"):
+        PruneConfig(sampling="random")

@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 
 from .config import OcpConfig
-from .types import PlanningProblem
+from .types import PlanningProblem, SpeedLimit
 
 
 def speed_cap(cfg: OcpConfig, x0, limit: float) -> float:
@@ -54,7 +54,7 @@ def canonical_problem(problem: PlanningProblem, cfg: OcpConfig) -> PlanningProbl
     docstring. Scalar arithmetic and one reduction over the lead: it runs before every learned plan."""
     sl = problem.speed_limit
     x0 = problem.x0
-    s0, v0, a0, j0 = float(x0[0]), float(x0[1]), float(x0[2]), float(x0[3])
+    s0, v0, a0, j0 = x0.tolist()  # a validated float64 (4,) array: Python floats
     v1, v2, sc = min(sl.v_max_1, cfg.v_max), min(sl.v_max_2, cfg.v_max), sl.s_change
     if not math.isfinite(sc) or v1 == v2:
         v2, sc = v1, math.inf
@@ -76,4 +76,4 @@ def canonical_problem(problem: PlanningProblem, cfg: OcpConfig) -> PlanningProbl
             lead = None
     if lead is problem.lead and (v1, v2, sc) == sl.as_tuple():
         return problem
-    return PlanningProblem(x0, lead, (v1, v2, sc))
+    return PlanningProblem._derived(x0, lead, SpeedLimit(v1, v2, sc))

@@ -17,6 +17,7 @@ tolerances.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Optional
 
 import numpy as np
@@ -106,22 +107,29 @@ def check_plan(cfg: OcpConfig, states: np.ndarray, problem: PlanningProblem,
     """Measure every row of ``states`` (N+1, 4) against ``problem`` (its lead prediction (N+1, 3) and
     speed limit); ``lead`` overrides the problem's lead rows (N+1, >=2) [s, v]."""
     X = np.asarray(states, dtype=np.float64)
-    if not np.all(np.isfinite(X)):
-        return PlanCheck(False, {r: float("inf") for r in ROWS})
     Y = X[1:]
-    v, a, j = Y[:, 1], Y[:, 2], Y[:, 3]
+    # the box rows from the stage-wise minima and maxima: max_k(c - x_k) = c - min_k x_k exactly
+    # (rounding is monotone), two reductions instead of six, and as min and max propagate NaN and
+    # inf, the states are finite iff these extremes and x0 are (this runs after every learned plan)
+    lo, hi = Y.min(axis=0).tolist(), Y.max(axis=0).tolist()
+    if not all(map(math.isfinite, lo + hi + X[0].tolist())):
+        return PlanCheck(False, {r: float("inf") for r in ROWS})
+    _, v_lo, a_lo, j_lo = lo
+    _, v_hi, a_hi, j_hi = hi
+    sl = problem.speed_limit
+    limit = v_hi - sl.v_max_1 if not sl.has_change else \
+        float((Y[:, 1] - speed_limit_upper(sl, Y[:, 0])).max())
     viol = {
-        "v_min": max(0.0, float(np.max(cfg.v_min - v))), "v_max": max(0.0, float(np.max(v - cfg.v_max))),
-        "a_min": max(0.0, float(np.max(cfg.a_min - a))), "a_max": max(0.0, float(np.max(a - cfg.a_max))),
-        "j_min": max(0.0, float(np.max(cfg.j_min - j))), "j_max": max(0.0, float(np.max(j - cfg.j_max))),
-        "speed_limit": max(0.0, float(np.max(v - speed_limit_upper(problem.speed_limit, Y[:, 0])))),
-        "safety_distance": 0.0,
+        "v_min": max(0.0, cfg.v_min - v_lo), "v_max": max(0.0, v_hi - cfg.v_max),
+        "a_min": max(0.0, cfg.a_min - a_lo), "a_max": max(0.0, a_hi - cfg.a_max),
+        "j_min": max(0.0, cfg.j_min - j_lo), "j_max": max(0.0, j_hi - cfg.j_max),
+        "speed_limit": max(0.0, limit), "safety_distance": 0.0,
     }
     lead_rows = problem.lead if lead is None else lead
     if lead_rows is not None:
         L = np.asarray(lead_rows, dtype=np.float64)[1:]
-        need = safety_distance(cfg, v, L[:, 1])
-        viol["safety_distance"] = max(0.0, float(np.max(need - (L[:, 0] - Y[:, 0]))))
+        need = safety_distance(cfg, Y[:, 1], L[:, 1])
+        viol["safety_distance"] = max(0.0, float((need - (L[:, 0] - Y[:, 0])).max()))
     return PlanCheck(True, viol)
 
 

@@ -116,6 +116,17 @@ class PlanningProblem:
             object.__setattr__(self, "lead", lead)
         object.__setattr__(self, "speed_limit", SpeedLimit.coerce(self.speed_limit))
 
+    @classmethod
+    def _derived(cls, x0: np.ndarray, lead: Optional[np.ndarray], speed_limit: SpeedLimit) -> "PlanningProblem":
+        """A problem made from the validated, read-only ``x0`` and ``lead`` of another one (an
+        equivalent form of it: ``canonical.canonical_problem``), without validating them again
+        (~30 us per learned plan on this machine); ``speed_limit`` is a validated ``SpeedLimit``."""
+        problem = object.__new__(cls)
+        object.__setattr__(problem, "x0", x0)
+        object.__setattr__(problem, "lead", lead)
+        object.__setattr__(problem, "speed_limit", speed_limit)
+        return problem
+
     def check_horizon(self, horizon: int) -> None:
         """Raise ValueError if the lead prediction does not have ``horizon + 1`` points."""
         if self.lead is not None and self.lead.shape[0] != horizon + 1:

@@ -193,10 +193,17 @@ class FastPlanNetX:
         if self._lib is not None:
             import ctypes
 
-            f32 = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
+            # the kernel runs a width padded to a multiple of 8 with zero units (zero weights in and
+            # out: relu(0) = 0 is skipped as an input and adds +0 to the output, so the plan is the
+            # same) because its layers work in blocks of 8 outputs (rollout.c: hidden_layer)
+            self._c_width = -(-self.width // 8) * 8
+            pad = self._c_width - self.width
+            padded = lambda a: np.pad(a, [(0, 0)] * (a.ndim - 1) + [(0, pad)])  # noqa: E731
+            f32 = lambda a: np.ascontiguousarray(padded(np.asarray(a)), dtype=np.float32)  # noqa: E731
             self._c_wx = f32(self.w_x)
             # transposed (column-major) hidden weights for the kernel's column-by-column layers
-            self._c_hw = f32(np.stack([w.T for w, _ in self.hidden])) if self.hidden else np.zeros(1, np.float32)
+            self._c_hw = f32(np.stack([np.pad(w.T, [(0, pad), (0, 0)]) for w, _ in self.hidden])) if self.hidden \
+                else np.zeros(1, np.float32)
             self._c_hb = f32(np.stack([b for _, b in self.hidden])) if self.hidden else np.zeros(1, np.float32)
             self._c_wo = f32(self.w_out)
             self._c_a = np.ascontiguousarray(a_d, dtype=np.float64)
@@ -215,9 +222,9 @@ class FastPlanNetX:
                 self._c_c1 = f32(self.c1)
                 self._c_X = np.empty((self.n + 1, 4))
                 self._c_U = np.empty(self.n)
-                self._c_pre = np.empty((self.n, self.width), dtype=np.float32)
+                self._c_pre = np.empty((self.n, self._c_width), dtype=np.float32)
                 data = lambda a: a.ctypes.data  # noqa: E731
-                self._c_ctx = _PlanCtx(self.width, len(self.hidden), len(self.lookahead), data(self._c_look),
+                self._c_ctx = _PlanCtx(self._c_width, len(self.hidden), len(self.lookahead), data(self._c_look),
                                        data(self._c_t), data(self._c_wp), data(self._c_c1), data(self._c_wx),
                                        data(self._c_hw), data(self._c_hb), data(self._c_wo), self.b_out, self.u_scale,
                                        data(self._c_a), data(self._c_b), D_CHANGE_MIN, D_CHANGE_MAX,
@@ -261,12 +268,12 @@ class FastPlanNetX:
 
     def _rollout_c(self, pre: np.ndarray, x0: np.ndarray, P: np.ndarray, stages: int) -> tuple[np.ndarray, np.ndarray]:
         """The C roll-out of ``stages`` steps from first-layer pre-activations computed in numpy (encoder models)."""
-        pre = np.ascontiguousarray(pre, dtype=np.float32)
+        pre = np.ascontiguousarray(np.pad(pre, [(0, 0), (0, self._c_width - self.width)]), dtype=np.float32)
         X = np.empty((stages + 1, 4))
         X[0] = x0
         U = np.empty(stages)
         wx, hw, hb, wo = self._c_static
-        self._lib.plx_rollout(stages, self.width, len(self.hidden), pre.ctypes.data, wx, hw, hb, wo, self.b_out,
+        self._lib.plx_rollout(stages, self._c_width, len(self.hidden), pre.ctypes.data, wx, hw, hb, wo, self.b_out,
                               self.u_scale, *self._c_dyn, float(P[0, 5]), D_CHANGE_MIN, D_CHANGE_MAX,
                               None if self._c_box is None else self._c_box.ctypes.data, X.ctypes.data, U.ctypes.data)
         return X, U

@@ -9,18 +9,22 @@ shrink). Every hidden layer keeps the same width (the PlanNetX constructor and t
 of ``learning.fast_model`` take one width), so the result is an ordinary ``PlanNetX`` checkpoint of
 a smaller ``width`` that every engine runs. The widths shrink geometrically from the source width
 to the largest width whose policy has at most ``1 - target_removed`` of the source's parameters;
-after each step the smaller model is fine-tuned on the training loss of ``train.loss_fn``
-(the state-trajectory loss L^x) and the best validation epoch of the last step is kept.
+after each step the smaller model is fine-tuned by ``train.train`` (the project's one training loop:
+the state-trajectory loss L^x, optionally its row term, loss-proportional sampling and a weight
+average; each step a resumable run folder under ``work_dir``) and the best validation epoch of each
+step is what the next step prunes.
 
 Shapes and units as in :mod:`plannetx_ros.core.learning.models`; parameter counts are the policy's
 (weights and biases of its linear layers).
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime
 import logging
 import math
+import tempfile
 import time
 from pathlib import Path
 from typing import Any, Callable, Optional
@@ -37,7 +41,7 @@ from .artefact import file_sha256
 from .checkpoint import load_checkpoint, make_payload, save_checkpoint
 from .evaluate import evaluate_model
 from .models import PlanNetX, PlanNetXEnc
-from .train import loss_fn
+from .train import TrainConfig, train
 
 log = logging.getLogger(__name__)
 
@@ -48,14 +52,18 @@ METHOD = "l1_structured"
 class PruneConfig:
     """One pruning run.
 
-    train_data / val_data: split folders of ``plannetx-ros dataset`` (fine-tuning and model selection);
+    train_data / val_data: split folders of ``plannetx-ros dataset`` or ``aggregate`` (comma-separated
+    lists, as in ``TrainConfig``; fine-tuning and model selection);
     target_removed: fraction of the source policy's parameters removed at the end, in (0, 1);
     steps: pruning steps (each followed by ``epochs_per_step`` epochs of fine-tuning; the last step by
     ``final_epochs``); lr: Adam learning rate of each step's fine-tuning, cosine-annealed to
     lr * lr_final_factor within the step; batch_size; max_train / max_val: use at most that many
-    instances (0 = all); gamma: loss discount; seed; threads: torch threads; time_budget_s: stop
-    fine-tuning a step early when the run has taken this long (0 = no limit; the schedule of widths
-    is always completed, so the result always has the target size).
+    instances (0 = all); gamma: loss discount; seed; threads: torch threads; ema, sampling,
+    sampling_mix, w_violation: as in ``TrainConfig`` (weight average, loss-proportional sampling, row
+    term of the loss); time_budget_s: stop fine-tuning when the run has taken this long (0 = no
+    limit; the schedule of widths is always completed, so the result always has the target size);
+    work_dir: folder of the steps' training runs (``step<k>_w<width>/``, resumable: a re-run with the
+    same recipe continues where it stopped; "" = a temporary folder, removed at the end).
     """
 
     train_data: str = "data/compress_ft/train"
@@ -73,6 +81,11 @@ class PruneConfig:
     seed: int = 0
     threads: int = 1
     time_budget_s: float = 0.0
+    ema: float = 0.0
+    sampling: str = "uniform"
+    sampling_mix: float = 0.5
+    w_violation: float = 0.0
+    work_dir: str = ""
 
     def __post_init__(self) -> None:
         if isinstance(self.target_removed, bool) or not isinstance(self.target_removed, (int, float)) \
@@ -94,6 +107,22 @@ class PruneConfig:
             raise ValueError(f"PruneConfig.gamma must be in (0, 1], got {self.gamma!r}")
         if not isinstance(self.time_budget_s, (int, float)) or self.time_budget_s < 0:
             raise ValueError(f"PruneConfig.time_budget_s must be >= 0, got {self.time_budget_s!r}")
+        if not isinstance(self.work_dir, str):
+            raise ValueError(f"PruneConfig.work_dir must be a folder path (str), got {self.work_dir!r}")
+        try:  # the fields shared with the training loop, validated by its config
+            self.train_config(width=1, depth=1, lookahead=(), project=False, epochs=1, out=".")
+        except ValueError as exc:
+            raise ValueError(str(exc).replace("TrainConfig.", "PruneConfig.")) from None
+
+    def train_config(self, *, width: int, depth: int, lookahead: tuple, project: bool, epochs: int,
+                     out: str) -> TrainConfig:
+        """The ``TrainConfig`` of one step's fine-tuning of a PlanNetX of these arguments."""
+        return TrainConfig(model="plannetx", train_data=self.train_data, val_data=self.val_data, out=out,
+                           width=width, depth=depth, lookahead=tuple(lookahead), project=project, lr=self.lr,
+                           lr_final_factor=self.lr_final_factor, batch_size=self.batch_size, epochs=epochs,
+                           seed=self.seed, max_train=self.max_train, max_val=self.max_val, gamma=self.gamma,
+                           threads=self.threads, ema=self.ema, sampling=self.sampling,
+                           sampling_mix=self.sampling_mix, w_violation=self.w_violation)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "PruneConfig":
@@ -187,46 +216,38 @@ def load_source(path: str | Path, cfg: Optional[OcpConfig] = None) -> tuple[Plan
     return model, meta, OcpConfig.from_dict(meta["ocp_config"])
 
 
-def _fine_tune(model: PlanNetX, pcfg: PruneConfig, epochs: int, tensors, val: ds.ExpertData,
-               gen: torch.Generator, deadline: float, step: int, on_epoch: Optional[Callable[[dict], None]]
-               ) -> tuple[PlanNetX, list[dict]]:
-    """Fine-tune for ``epochs`` (fewer past the deadline); returns the best-validation weights."""
-    x0, P, X, U = tensors
-    n = x0.shape[0]
-    opt = torch.optim.Adam(model.parameters(), lr=pcfg.lr)
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, epochs),
-                                                       eta_min=pcfg.lr * pcfg.lr_final_factor)
-    best_state = {k: v.clone() for k, v in model.state_dict().items()}
-    best = evaluate_model(model.eval(), val)["traj_mse"]
-    records = [{"step": step, "epoch": 0, "width": model.width, "val_traj_mse": best}]
-    for epoch in range(epochs):
-        if time.perf_counter() > deadline:
-            log.info("time budget reached: step %d fine-tuning stops after %d epoch(s)", step, epoch)
-            break
-        model.train()
-        perm = torch.randperm(n, generator=gen)
-        tot = 0.0
-        for i in range(0, n, pcfg.batch_size):
-            idx = perm[i:i + pcfg.batch_size]
-            loss = loss_fn("plannetx", model, x0[idx], P[idx], X[idx], U[idx], pcfg.gamma)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            tot += float(loss.detach()) * len(idx)
-        sched.step()
-        vm = evaluate_model(model.eval(), val)
-        rec = {"step": step, "epoch": epoch + 1, "width": model.width, "train_loss": tot / n,
-               "val_traj_mse": vm["traj_mse"], "val_policy_mse": vm["policy_mse"]}
+def _fine_tune(model: PlanNetX, pcfg: PruneConfig, epochs: int, cfg: OcpConfig, train_data: ds.ExpertData,
+               val_data: ds.ExpertData, folder: Path, deadline: float, step: int,
+               on_epoch: Optional[Callable[[dict], None]]) -> tuple[PlanNetX, list[dict]]:
+    """One step's fine-tuning: ``train.train`` from ``model`` in the run folder ``folder`` (resumed
+    if it exists), for ``epochs`` (fewer past the deadline); returns the best-validation model and
+    the epoch records (with ``step`` and ``width``)."""
+    budget = deadline - time.perf_counter()
+    if epochs == 0 or budget <= 0:
+        if epochs:
+            log.info("time budget reached: step %d (width %d) is not fine-tuned", step, model.width)
+        return model, []
+    tcfg = dataclasses.replace(
+        pcfg.train_config(width=model.width, depth=model.depth, lookahead=model.lookahead,
+                          project=model.project, epochs=epochs, out=str(folder)),
+        time_budget_s=0.0 if math.isinf(budget) else max(1.0, budget))
+    records: list[dict] = []
+
+    def record(rec: dict) -> None:
+        rec = {"step": step, "width": model.width, **rec}
         records.append(rec)
         log.info("prune step %d width %d epoch %d: train %.4g val traj_mse %.4g policy_mse %.4g", step,
-                 model.width, epoch + 1, rec["train_loss"], vm["traj_mse"], vm["policy_mse"])
+                 model.width, rec["epoch"], rec["train_loss"], rec["val_traj_mse"], rec["val_policy_mse"])
         if on_epoch is not None:
             on_epoch(rec)
-        if vm["traj_mse"] < best:
-            best = vm["traj_mse"]
-            best_state = {k: v.clone() for k, v in model.state_dict().items()}
-    model.load_state_dict(best_state)
-    return model.eval(), records
+
+    train(tcfg, cfg, train_data=train_data, val_data=val_data, on_epoch=record, model=model)
+    best = folder / "best.pt"
+    if not best.exists():
+        return model, records
+    tuned, _ = load_checkpoint(best, cfg)
+    assert isinstance(tuned, PlanNetX)
+    return tuned.eval(), records
 
 
 def prune_checkpoint(checkpoint: str | Path, out: str | Path, pcfg: PruneConfig,
@@ -243,6 +264,7 @@ def prune_checkpoint(checkpoint: str | Path, out: str | Path, pcfg: PruneConfig,
     torch.manual_seed(pcfg.seed)
     np.random.seed(pcfg.seed)
     model, meta, ck_cfg = load_source(checkpoint, cfg)
+    source_sha = file_sha256(checkpoint)  # of the weights read, before hours of fine-tuning
     if train_data is None:
         train_data = ds.load(pcfg.train_data, ck_cfg, limit=pcfg.max_train or None)
     if val_data is None:
@@ -261,20 +283,21 @@ def prune_checkpoint(checkpoint: str | Path, out: str | Path, pcfg: PruneConfig,
     w_final = width_for(n_in, model.depth, int(math.floor((1 - pcfg.target_removed) * p0)))
     widths = width_schedule(model.width, w_final, pcfg.steps)
     before = evaluate_model(model, val_data)
-    f = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
-    tensors = (f(train_data.x0), f(train_data.P), f(train_data.X), f(train_data.U))
-    gen = torch.Generator().manual_seed(pcfg.seed)
     history: list[dict] = []
-    for step, w in enumerate(widths, start=1):
-        model = prune_to_width(model, w, ck_cfg)
-        epochs = pcfg.final_epochs if step == len(widths) else pcfg.epochs_per_step
-        model, recs = _fine_tune(model, pcfg, epochs, tensors, val_data, gen, deadline, step, on_epoch)
-        history += recs
+    with contextlib.ExitStack() as stack:
+        work = Path(pcfg.work_dir) if pcfg.work_dir else Path(stack.enter_context(
+            tempfile.TemporaryDirectory(prefix="plannetx_prune_")))
+        for step, w in enumerate(widths, start=1):
+            model = prune_to_width(model, w, ck_cfg)
+            epochs = pcfg.final_epochs if step == len(widths) else pcfg.epochs_per_step
+            model, recs = _fine_tune(model, pcfg, epochs, ck_cfg, train_data, val_data,
+                                     work / f"step{step}_w{w}", deadline, step, on_epoch)
+            history += recs
     after = evaluate_model(model, val_data)
     wall = time.perf_counter() - t0
     p1 = param_count(model)
     compression = {
-        "method": METHOD, "source_checkpoint": str(checkpoint), "source_sha256": file_sha256(checkpoint),
+        "method": METHOD, "source_checkpoint": str(checkpoint), "source_sha256": source_sha,
         "source_width": int(prior.get("source_width") or meta["model_args"]["width"]),
         "width": int(model.width), "widths": widths,
         "params_source": p0, "params": p1, "removed_fraction": 1.0 - p1 / p0,

@@ -279,8 +279,13 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
           train_data: Optional[ds.ExpertData] = None, val_data: Optional[ds.ExpertData] = None,
           test_data: Optional[ds.ExpertData] = None,
           on_epoch: Optional[Callable[[dict], None]] = None,
-          on_batch: Optional[Callable[[int, int, int], None]] = None) -> dict[str, Any]:
+          on_batch: Optional[Callable[[int, int, int], None]] = None,
+          model: Optional[torch.nn.Module] = None) -> dict[str, Any]:
     """Train (or resume) the run in ``tcfg.out``; returns the final summary (best metrics, paths).
+
+    ``model``: start from this model instead of one built from ``tcfg`` (fine-tuning a model whose
+    weights come from elsewhere, e.g. a pruning step's shrunk PlanNetX); its class and arguments must
+    be the ones ``tcfg`` describes and ``tcfg.init_from`` must be empty (ValueError otherwise).
 
     ``on_epoch(record)`` runs after each epoch with its metrics record; ``on_batch(epoch, done, n)``
     after each optimiser step (epoch 1-based, ``done`` of the epoch's ``n`` instances), e.g. for a
@@ -322,7 +327,16 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
     torch.manual_seed(tcfg.seed)
     random.seed(tcfg.seed)
     np.random.seed(tcfg.seed)
-    model = build_for(tcfg, cfg)
+    if model is not None:
+        args = _model_args_of(model)
+        spec = {"width": tcfg.width, "depth": tcfg.depth, "lookahead": list(tcfg.lookahead), "project": tcfg.project}
+        want = {"class": _CLASS[tcfg.model], **{k: v for k, v in spec.items() if k in args}}
+        have = {"class": type(model).__name__, **{k: args[k] for k in spec if k in args}}
+        if tcfg.init_from or have != want:
+            raise ValueError(f"train: the given model {have} does not match the training config {want}"
+                             + (" (and init_from must be empty)" if tcfg.init_from else ""))
+    else:
+        model = build_for(tcfg, cfg)
     if tcfg.init_from:
         from .checkpoint import load_checkpoint
 

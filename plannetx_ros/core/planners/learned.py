@@ -140,16 +140,17 @@ class LearnedPlanner:
         problem = self._canonical(problem)
         x0, P = self._inputs(problem)
         X, U = self.predict(x0, P)
-        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(U))):
+        check = check_plan(self.config, X, problem)  # says whether X is finite too
+        if not (check.finite and np.isfinite(U).all()):
             log.warning("%s: non-finite network output, braking plan", self.name)
             X, U = braking_plan(self.config, x0)
             status = PlanStatus(planner=self.name, success=False, solver_status="fallback",
                                 solve_time_s=time.perf_counter() - t0, fallback_used=True,
                                 message="safe braking plan: non-finite network output")
             return Plan(X, U, status)
-        check = check_plan(self.config, X, problem)
-        status = PlanStatus(planner=self.name, success=check.ok(), solver_status="network",
-                            solve_time_s=time.perf_counter() - t0, message=check.message() or "ok",
+        ok = check.ok()  # the message only for a broken plan: most are not
+        status = PlanStatus(planner=self.name, success=ok, solver_status="network",
+                            solve_time_s=time.perf_counter() - t0, message="ok" if ok else check.message(),
                             max_slack=check.max_slack, max_violation=check.max_hard)
         n = self.config.horizon
         if X.shape == (n + 1, 4) and U.shape == (n,) and X.dtype == U.dtype == np.float64:
