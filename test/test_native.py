@@ -51,6 +51,22 @@ def test_bindings_match_the_header(variant):
                                      r["brake"], r["gap"], r["zeta"], r["an_hi"], r["an_lo"], e["zeta"], e["zeta_a"]]
 
 
+@needs_cc
+@pytest.mark.parametrize("variant", [native.BASELINE] + [v for v in native.LIBRARIES["plx_rollout"].variants
+                                                         if native.VARIANTS[v].cpu_flags <= native.cpu_flags()])
+def test_rollout_context_matches_the_kernel(variant):
+    """fast._PlanCtx (the roll-out kernel's plx_ctx mirrored in ctypes) has the C struct's size and offsets."""
+    from plannetx_ros.core.learning import fast
+
+    cdll = native.load("plx_rollout", variant)
+    fn = cdll.plx_rollout_layout
+    fn.restype, fn.argtypes = ctypes.c_int, [ctypes.c_void_p, ctypes.c_int]
+    out = (ctypes.c_long * 64)()
+    m = fn(out, 64)
+    fields = [f for f, _ in fast._PlanCtx._fields_]
+    assert list(out[:m]) == [ctypes.sizeof(fast._PlanCtx)] + [getattr(fast._PlanCtx, f).offset for f in fields]
+
+
 def _plans(n: int) -> list[tuple]:
     """States, controls and iterations of n sampled problems (both samplers), cold then one warm MPC step."""
     planner = MpcPlanner(CFG)
