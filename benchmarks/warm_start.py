@@ -20,6 +20,10 @@ crossing stage as the branch-and-bound's seed). IPM iterations are counted on ev
 each set. Every warm-started plan is compared with the cold one (objective, states): the branch-and-bound
 is global, a start may change iterations and time only.
 
+The chain's own overhead on the first ``--timed`` problems: on accepted plans the chain less the bare
+learned planner; on MPC calls the chain with its worker thread (default budget) less the chain running
+the MPC inline (budget 0).
+
 ``--chain-timing K``: also the benchmark's timing pass (``core.evaluation.runner.timing_pass``, the one
 ``plannetx-ros benchmark`` runs: K closed-loop problems of the MPC, min over 20 repetitions) for
 ``mpc``, ``plannetx`` and ``plannetx_safe`` side by side on the synthetic suite.
@@ -152,6 +156,20 @@ def measure(items: list[tuple[Optional[PlanningProblem], PlanningProblem]], cfg:
             "max_difference_to_cold": {k: {"objective_rel": v[0], "states": v[1]} for k, v in worst.items()}}
 
 
+def chain_overhead(accepted: list[PlanningProblem], rejected: list[PlanningProblem], cfg: OcpConfig, learned: Any,
+                   reps: int) -> dict[str, Any]:
+    """What the chain adds to its stages [ms, min over ``reps``]: on problems whose learned plan is
+    accepted, the chain (default budget) less the bare learned planner; on problems it hands the MPC,
+    the chain with the MPC on its worker thread (budget 0.1 s) less the chain running it inline
+    (budget 0: the thread hand-off)."""
+    threaded = make_planner("plannetx_safe", cfg)
+    inline = make_planner("plannetx_safe", cfg, budget_s=0.0)
+    acc = [_min_time(partial(threaded.plan, p), reps) - _min_time(partial(learned.plan, p), reps) for p in accepted]
+    rej = [_min_time(partial(threaded.plan, p), reps) - _min_time(partial(inline.plan, p), reps) for p in rejected]
+    return {"accepted_chain_minus_learned_ms": _stats(np.asarray(acc) * 1e3),
+            "rejected_thread_minus_inline_ms": _stats(np.asarray(rej) * 1e3)}
+
+
 def _stats(v: Any) -> dict[str, Optional[float]]:
     a = np.asarray(v, dtype=float)
     if a.size == 0:
@@ -220,6 +238,10 @@ def main(argv: Optional[list[str]] = None) -> int:
         t1 = time.perf_counter()
         res[name] = measure(items, cfg, learned, args.timed, args.reps)
         print(f"{name}: {len(items)} problems, {time.perf_counter() - t1:.0f} s", flush=True)
+    if args.timed:
+        acc = spread([tr[t][0] for tr in chain_traces for t in range(len(tr)) if tr[t][1] == "network"])
+        res["chain_overhead"] = chain_overhead(acc[:args.timed], [p for _, p in spread(chain_items)[:args.timed]],
+                                               cfg, learned, args.reps)
     if args.chain_timing:
         suite = synthetic_suite(limit=args.scenarios, cfg=cfg)
         res["chain_timing"] = timing_pass(suite, ["mpc", "plannetx", "plannetx_safe"], cfg, "mpc",
@@ -247,6 +269,11 @@ def _print(res: dict[str, Any]) -> None:
         if lt["n"]:
             print(f"| {name} | (the learned plan itself) | {lt['n']} | | {lt['median']:.3f} / {lt['p95']:.3f} |")
         print(f"  {name}: largest difference to the cold plan {r['max_difference_to_cold']}")
+    if "chain_overhead" in res:
+        o = res["chain_overhead"]
+        a, r = o["accepted_chain_minus_learned_ms"], o["rejected_thread_minus_inline_ms"]
+        print(f"chain overhead: accepted plan (chain - plannetx) median {a['median']:.3f} ms, p95 {a['p95']:.3f} ms; "
+              f"MPC call (worker thread - inline) median {r['median']:.3f} ms, p95 {r['p95']:.3f} ms")
     if "chain_timing" in res:
         for k, v in res["chain_timing"].items():
             pt = v["planning"]

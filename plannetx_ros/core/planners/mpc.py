@@ -166,9 +166,10 @@ class MpcPlanner:
         """The globally optimal plan of ``problem``; ValueError on invalid input.
 
         ``guess``: a plan of the same problem (e.g. a learned planner's, rejected by the plan check) to
-        start from when there is no shifted previous solution (global mode): the root relaxation, the
-        ranges that contain the guess's crossing stage and the incumbent seeded at that stage start
-        from its controls (slacks and multipliers cold). It changes iterations and time only: the
+        start from when there is no shifted previous solution (global mode): the search begins with
+        the subproblem at the guess's crossing stage, solved from its controls (slacks and multipliers
+        cold), and then bounds the crossing stages on either side (without a change ahead: the one
+        convex solve starts from its controls). It changes iterations and time only: the
         branch-and-bound stays global, the plan is the same optimum within the solver's tolerance
         (``last_start`` says which start was used)."""
         t0 = time.perf_counter()
