@@ -30,7 +30,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--test", default="data/compress/test", help="test split folder")
     ap.add_argument("--limit", type=int, default=1000, help="test instances for the open-loop metrics")
-    ap.add_argument("--planners", default="plannetx,plannetx_pruned,plannetx_int8,plannetx_fp16,plannetx_onnx")
+    ap.add_argument("--planners", default="plannetx,plannetx_pruned,plannetx_int8,plannetx_fp16,plannetx_onnx",
+                    help="comma-separated BACKEND or BACKEND=ARTEFACT (another artefact of that backend)")
     ap.add_argument("--instances", type=int, default=100, help="sampled problems for the timing")
     ap.add_argument("--reps", type=int, default=10, help="repetitions per problem, minimum kept")
     ap.add_argument("--seed", type=int, default=7)
@@ -55,7 +56,8 @@ def main() -> int:
     problems = [sample_problem(rng, cfg)[0] for _ in range(args.instances)]
     rows = {}
     for name in [p.strip() for p in args.planners.split(",") if p.strip()]:
-        planner = make_planner(name, cfg)
+        backend, _, path = name.partition("=")
+        planner = make_planner(backend, cfg, **({"checkpoint": path} if path else {}))
         xs, us = [], []
         for i in range(len(data)):
             X, U = planner.predict(data.x0[i], data.P[i])

@@ -150,3 +150,29 @@ def test_train_refuses_a_given_model_of_other_arguments(tmp_path, data):
               model=PlanNetX(CFG, width=10, depth=3, lookahead=(2,)))
     with pytest.raises(ValueError, match="PruneConfig.sampling"):
         PruneConfig(sampling="random")
+
+
+def test_prune_stages_chain_and_name_the_parent(tmp_path, source):
+    """Two stages (prune, then fine-tune only) in one call on a real data folder: the result is the
+    second stage's, its record names the first and the unpruned parent; a step folder refuses to
+    resume from another starting model."""
+    import dataclasses
+
+    from plannetx_ros.core.learning.artefact import file_sha256
+    from plannetx_ros.core.learning.structured_prune import prune_stages
+
+    folder = tmp_path / "data"
+    ds.generate(folder, CFG, ds.DatasetConfig(split="train", n_samples=40, shard_size=40, seed=5))
+    one = PruneConfig(train_data=str(folder), val_data=str(folder), max_val=16, target_removed=0.9, steps=2,
+                      epochs_per_step=1, final_epochs=1, batch_size=16, work_dir=str(tmp_path / "s1"))
+    two = dataclasses.replace(one, steps=1, epochs_per_step=0, final_epochs=1, lr=1e-4, seed=1,
+                              work_dir=str(tmp_path / "s2"))
+    summary = prune_stages(source, tmp_path / "out.pt", [one, two], CFG)
+    assert len(summary["stages"]) == 2 and (tmp_path / "s1" / "result.pt").exists()
+    comp = read_checkpoint(tmp_path / "out.pt")["compression"]
+    assert comp["parent_sha256"] == file_sha256(source)
+    assert comp["source_sha256"] == file_sha256(tmp_path / "s1" / "result.pt")
+    assert comp["source_compression"]["source_sha256"] == file_sha256(source)
+    assert comp["widths"] == [summary["stages"][0]["widths"][-1]]  # stage 2 removes nothing more
+    with pytest.raises(ValueError, match="another starting model"):
+        prune_checkpoint(source, tmp_path / "x.pt", two, CFG)

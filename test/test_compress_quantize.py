@@ -130,3 +130,26 @@ def test_shipped_artefacts_plan_close_to_float(backend):
     assert float(np.mean(diffs)) < TOL_MEAN_MAX_DS[backend]
     with pytest.raises(ValueError, match="OcpConfig hash"):
         make_planner(backend, OcpConfig(w_s=0.4))
+
+
+def test_int8_qat_fine_tunes_with_the_training_loop_and_converts(tmp_path, source):
+    """Quantization-aware fine-tuning (train.train on fake-quantized layers, observers frozen in the
+    last epoch) ends in the same int8 modules as post-training quantization, loads, and plans finitely."""
+    calib = _write_split(tmp_path)
+    train_split = tmp_path / "train"
+    ds.generate(train_split, CFG, ds.DatasetConfig(split="train", n_samples=32, shard_size=32, seed=4))
+    out = tmp_path / "qat.pt"
+    qcfg = QuantizeConfig(mode="int8", calib_data=calib, calib_samples=0, float_layers=[], qat_epochs=2,
+                          qat_train_data=str(train_split), qat_max_train=24, batch_size=8, qat_lr=1e-4,
+                          w_violation=1.0)
+    summary = quantize_checkpoint(source, out, qcfg)
+    model, meta = load_compressed(out, CFG)
+    from torch.ao.nn import intrinsic
+
+    assert sum(isinstance(m, intrinsic.quantized.LinearReLU) for m in model.policy) >= 2
+    assert meta["compression"]["recipe"]["qat_epochs"] == 2 and summary["mode"] == "int8"
+    planner = make_planner("plannetx_int8", CFG, checkpoint=out)
+    plan = planner.plan(sample_problem(np.random.default_rng(2), CFG)[0])
+    assert np.all(np.isfinite(plan.states)) and plan.status.planner == "plannetx_int8"
+    with pytest.raises(ValueError, match="qat_max_train"):
+        QuantizeConfig(qat_max_train=-1)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import Any
 
 METHODS = ("l1_structured", "int8", "fp16")
 
@@ -24,8 +25,9 @@ def register(p: argparse.ArgumentParser) -> None:
     p.set_defaults(func=run)
 
 
-def read_recipe(path: str) -> tuple[str, dict]:
-    """(method, section) of a recipe YAML; ValueError naming what is wrong."""
+def read_recipe(path: str) -> tuple[str, Any]:
+    """(method, section) of a recipe YAML (for l1_structured the section may be a list of stages, run
+    in sequence); ValueError naming what is wrong."""
     from pathlib import Path
 
     import yaml
@@ -44,8 +46,12 @@ def read_recipe(path: str) -> tuple[str, dict]:
         raise ValueError(f"recipe {path}: method must be one of {METHODS}, got {method!r}")
     section_name = "prune" if method == "l1_structured" else "quantize"
     section = data.get(section_name, {})
-    if not isinstance(section, dict):
-        raise ValueError(f"recipe {path}: {section_name!r} must be a mapping")
+    stages = section_name == "prune" and isinstance(section, list)
+    if stages and not (section and all(isinstance(s, dict) for s in section)):
+        raise ValueError(f"recipe {path}: 'prune' must be a mapping or a non-empty list of mappings (stages)")
+    if not stages and not isinstance(section, dict):
+        raise ValueError(f"recipe {path}: {section_name!r} must be a mapping"
+                         + (" or a list of mappings (stages)" if section_name == "prune" else ""))
     extra = sorted(set(data) - {"method", section_name})
     if extra:
         raise ValueError(f"recipe {path}: unknown key(s) {extra}; valid keys: ['method', {section_name!r}]")
@@ -82,15 +88,16 @@ def run(args: argparse.Namespace) -> int:
     if not Path(args.checkpoint).is_file():
         raise ValueError(f"checkpoint {args.checkpoint} does not exist")
     if method == "l1_structured":
-        from ..core.learning.structured_prune import PruneConfig, prune_checkpoint
+        from ..core.learning.structured_prune import PruneConfig, prune_stages
 
-        pcfg = PruneConfig.from_dict(section)
+        stages = [PruneConfig.from_dict(s) for s in (section if isinstance(section, list) else [section])]
 
         def show(rec: dict) -> None:
-            print(f"step {rec['step']} width {rec['width']} epoch {rec['epoch']} train {rec['train_loss']:.4g} "
+            stage = f"stage {rec['stage']} " if len(stages) > 1 else ""
+            print(f"{stage}step {rec['step']} width {rec['width']} epoch {rec['epoch']} train {rec['train_loss']:.4g} "
                   f"val traj_mse {rec['val_traj_mse']:.4g} policy_mse {rec['val_policy_mse']:.4g}", flush=True)
 
-        summary = prune_checkpoint(args.checkpoint, args.out, pcfg, on_epoch=show)
+        summary = prune_stages(args.checkpoint, args.out, stages, on_epoch=show)
     else:
         from ..core.learning.quantize import QuantizeConfig, quantize_checkpoint
 

@@ -27,6 +27,7 @@ import dataclasses
 import datetime
 import json
 import logging
+import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -44,7 +45,6 @@ from .checkpoint import load_checkpoint
 from .evaluate import evaluate_model
 from .models import PlanNetX, PlanNetXEnc, build_model
 from .structured_prune import param_count
-from .train import loss_fn
 
 log = logging.getLogger(__name__)
 
@@ -66,8 +66,11 @@ class QuantizeConfig:
     (else per tensor); observer: 'histogram' (minimises the activation quantization error) or
     'minmax'; engine: torch.backends.quantized.engine the kernels are built for; reduce_range:
     7-bit activations (needed for exact results on x86 CPUs without VNNI); qat_epochs: epochs of
-    quantization-aware fine-tuning on ``qat_train_data`` (0 = pure post-training quantization);
-    qat_lr, batch_size, gamma: its Adam rate, batch and loss discount; seed; threads.
+    quantization-aware fine-tuning on ``qat_train_data`` (0 = pure post-training quantization;
+    ``train.train``'s loop, validated on the calibration data, observers frozen in the last epoch);
+    qat_lr, batch_size, gamma: its Adam rate (constant), batch and loss discount; qat_max_train: use
+    at most that many training instances (0 = all); w_violation: the row term of the loss
+    (``TrainConfig.w_violation``); seed; threads.
     """
 
     mode: str = "int8"
@@ -82,6 +85,8 @@ class QuantizeConfig:
     qat_epochs: int = 0
     qat_train_data: str = "data/compress_ft/train"
     qat_lr: float = 5e-5
+    qat_max_train: int = 0
+    w_violation: float = 0.0
     batch_size: int = 256
     gamma: float = 0.98
     seed: int = 0
@@ -103,7 +108,7 @@ class QuantizeConfig:
             raise ValueError(f"QuantizeConfig.observer must be one of {OBSERVERS}, got {self.observer!r}")
         if self.engine not in ENGINES:
             raise ValueError(f"QuantizeConfig.engine must be one of {ENGINES}, got {self.engine!r}")
-        for name in ("calib_samples", "qat_epochs", "seed"):
+        for name in ("calib_samples", "qat_epochs", "qat_max_train", "seed"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ValueError(f"QuantizeConfig.{name} must be an int >= 0, got {v!r}")
@@ -115,6 +120,9 @@ class QuantizeConfig:
             raise ValueError(f"QuantizeConfig.qat_lr must be in (0, 1), got {self.qat_lr!r}")
         if not 0 < self.gamma <= 1:
             raise ValueError(f"QuantizeConfig.gamma must be in (0, 1], got {self.gamma!r}")
+        if not (isinstance(self.w_violation, (int, float)) and not isinstance(self.w_violation, bool)
+                and 0.0 <= self.w_violation <= 1e4):
+            raise ValueError(f"QuantizeConfig.w_violation must be in [0, 1e4], got {self.w_violation!r}")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "QuantizeConfig":
@@ -241,7 +249,7 @@ def _rollout_all(model: nn.Module, data: ds.ExpertData, batch: int = 1024) -> No
 
 
 def quantize_model(model: PlanNetX, qcfg: QuantizeConfig, calib: Optional[ds.ExpertData] = None,
-                   train_data: Optional[ds.ExpertData] = None) -> PlanNetX:
+                   train_data: Optional[ds.ExpertData] = None, cfg: Optional[OcpConfig] = None) -> PlanNetX:
     """The model with its policy in int8 (calibrated on ``calib``; QAT on ``train_data`` when
     ``qcfg.qat_epochs``) or fp16. Modifies and returns ``model``."""
     if not isinstance(model, PlanNetX) or isinstance(model, PlanNetXEnc):
@@ -256,7 +264,7 @@ def quantize_model(model: PlanNetX, qcfg: QuantizeConfig, calib: Optional[ds.Exp
     def calibrate(net: nn.Module) -> None:
         model.policy = net
         if qcfg.qat_epochs:
-            _qat(model, qcfg, train_data, calib)
+            _qat(model, qcfg, train_data, calib, cfg)
             model.eval()
         _rollout_all(model, calib)
 
@@ -265,30 +273,34 @@ def quantize_model(model: PlanNetX, qcfg: QuantizeConfig, calib: Optional[ds.Exp
     return model.eval()
 
 
-def _qat(model: PlanNetX, qcfg: QuantizeConfig, train_data: Optional[ds.ExpertData], val: ds.ExpertData) -> None:
-    """Quantization-aware fine-tuning of the fake-quantized model (observers freeze in the last epoch)."""
+def _qat(model: PlanNetX, qcfg: QuantizeConfig, train_data: Optional[ds.ExpertData], val: ds.ExpertData,
+         cfg: Optional[OcpConfig]) -> None:
+    """Quantization-aware fine-tuning of the fake-quantized model with ``train.train`` (the project's
+    one training loop; the observers freeze for the last epoch); the best validation epoch's weights
+    and quantization parameters are loaded back into ``model``."""
     from torch.ao import quantization as q
+
+    from .train import TrainConfig, train
 
     if train_data is None:
         raise ValueError("QuantizeConfig.qat_epochs > 0 needs qat_train_data")
-    f = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
-    x0, P, X, U = f(train_data.x0), f(train_data.P), f(train_data.X), f(train_data.U)
-    opt = torch.optim.Adam(model.policy.parameters(), lr=qcfg.qat_lr)
-    gen = torch.Generator().manual_seed(qcfg.seed)
-    for epoch in range(qcfg.qat_epochs):
-        model.train()
-        if epoch == qcfg.qat_epochs - 1:
+    if qcfg.qat_max_train:
+        train_data = train_data.subset(min(len(train_data), qcfg.qat_max_train))
+    tcfg = TrainConfig(model="plannetx", train_data=qcfg.qat_train_data, val_data=qcfg.calib_data,
+                       width=model.width, depth=model.depth, lookahead=model.lookahead, project=model.project,
+                       lr=qcfg.qat_lr, lr_final_factor=1.0, batch_size=qcfg.batch_size, epochs=qcfg.qat_epochs,
+                       seed=qcfg.seed, gamma=qcfg.gamma, threads=qcfg.threads, w_violation=qcfg.w_violation)
+
+    def on_epoch(rec: dict) -> None:
+        log.info("QAT epoch %d/%d: val traj_mse %.4g", rec["epoch"], qcfg.qat_epochs, rec["val_traj_mse"])
+        if rec["epoch"] == qcfg.qat_epochs - 1:
             model.policy.apply(q.disable_observer)
-        perm = torch.randperm(len(x0), generator=gen)
-        for i in range(0, len(x0), qcfg.batch_size):
-            idx = perm[i:i + qcfg.batch_size]
-            loss = loss_fn("plannetx", model, x0[idx], P[idx], X[idx], U[idx], qcfg.gamma)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-        model.eval()
-        log.info("QAT epoch %d/%d: val traj_mse %.4g", epoch + 1, qcfg.qat_epochs,
-                 evaluate_model(model, val.subset(min(len(val), 2000)))["traj_mse"])
+
+    with tempfile.TemporaryDirectory(prefix="plannetx_qat_") as tmp:
+        train(dataclasses.replace(tcfg, out=tmp), cfg, train_data=train_data, val_data=val, on_epoch=on_epoch,
+              model=model)
+        best = torch.load(Path(tmp) / "best.pt", map_location="cpu", weights_only=False)["state_dict"]
+    model.load_state_dict(best)
 
 
 def quantize_checkpoint(checkpoint: str | Path, out: str | Path, qcfg: QuantizeConfig,
@@ -310,7 +322,7 @@ def quantize_checkpoint(checkpoint: str | Path, out: str | Path, qcfg: QuantizeC
         evald = ds.load(qcfg.eval_data, ck_cfg)
     params = param_count(model)
     before = evaluate_model(model, evald) if evald is not None else None
-    model = quantize_model(model, qcfg, calib, train)
+    model = quantize_model(model, qcfg, calib, train, ck_cfg)
     with quantized_engine(qcfg.engine):
         after = _evaluate(model, evald) if evald is not None else None
     compression = {

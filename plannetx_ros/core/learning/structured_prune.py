@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import datetime
+import hashlib
 import logging
 import math
 import tempfile
@@ -216,6 +217,15 @@ def load_source(path: str | Path, cfg: Optional[OcpConfig] = None) -> tuple[Plan
     return model, meta, OcpConfig.from_dict(meta["ocp_config"])
 
 
+def _weights_sha256(model: nn.Module) -> str:
+    """SHA-256 of a model's state (names, shapes and float32 bytes of every tensor, in order)."""
+    h = hashlib.sha256()
+    for k, v in model.state_dict().items():
+        h.update(f"{k}{tuple(v.shape)}".encode())
+        h.update(v.detach().to("cpu", torch.float32).contiguous().numpy().tobytes())
+    return h.hexdigest()
+
+
 def _fine_tune(model: PlanNetX, pcfg: PruneConfig, epochs: int, cfg: OcpConfig, train_data: ds.ExpertData,
                val_data: ds.ExpertData, folder: Path, deadline: float, step: int,
                on_epoch: Optional[Callable[[dict], None]]) -> tuple[PlanNetX, list[dict]]:
@@ -231,6 +241,15 @@ def _fine_tune(model: PlanNetX, pcfg: PruneConfig, epochs: int, cfg: OcpConfig, 
         pcfg.train_config(width=model.width, depth=model.depth, lookahead=model.lookahead,
                           project=model.project, epochs=epochs, out=str(folder)),
         time_budget_s=0.0 if math.isinf(budget) else max(1.0, budget))
+    # a run folder belongs to the model it starts from: resuming it from another (a changed source or
+    # earlier step) would continue a different fine-tuning
+    start = _weights_sha256(model)
+    mark = folder / "start_sha256"
+    if mark.exists() and mark.read_text(encoding="utf-8").strip() != start:
+        raise ValueError(f"{folder} holds the fine-tuning of another starting model (a different source or "
+                         "recipe); use a new PruneConfig.work_dir")
+    folder.mkdir(parents=True, exist_ok=True)
+    mark.write_text(start + "\n", encoding="utf-8")
     records: list[dict] = []
 
     def record(rec: dict) -> None:
@@ -298,10 +317,13 @@ def prune_checkpoint(checkpoint: str | Path, out: str | Path, pcfg: PruneConfig,
     p1 = param_count(model)
     compression = {
         "method": METHOD, "source_checkpoint": str(checkpoint), "source_sha256": source_sha,
+        # the unpruned model everything derives from (a pruned source names its own parent)
+        "parent_sha256": prior.get("parent_sha256") or prior.get("source_sha256") or source_sha,
         "source_width": int(prior.get("source_width") or meta["model_args"]["width"]),
         "width": int(model.width), "widths": widths,
         "params_source": p0, "params": p1, "removed_fraction": 1.0 - p1 / p0,
-        "source_compression": {k: prior[k] for k in ("source_checkpoint", "source_sha256", "widths", "recipe")
+        "source_compression": {k: prior[k] for k in ("source_checkpoint", "source_sha256", "widths", "recipe",
+                                                     "source_compression", "val_after")
                                if k in prior} or None,
         "recipe": dataclasses.asdict(pcfg), "val_before": before, "val_after": after, "wall_s": wall,
         "history": history, "created": datetime.datetime.now(datetime.timezone.utc).isoformat(),
@@ -318,3 +340,32 @@ def prune_checkpoint(checkpoint: str | Path, out: str | Path, pcfg: PruneConfig,
     return {"out": str(out), **{k: compression[k] for k in ("widths", "params_source", "params",
                                                              "removed_fraction", "wall_s")},
             "val_before": before, "val_after": after}
+
+
+def prune_stages(checkpoint: str | Path, out: str | Path, stages: list[PruneConfig],
+                 cfg: Optional[OcpConfig] = None, on_epoch: Optional[Callable[[dict], None]] = None
+                 ) -> dict[str, Any]:
+    """Run pruning recipes in sequence, each on the previous one's result (e.g. pruning on sampled data,
+    then fine-tuning on closed-loop data): one command for the whole derivation. A stage's result
+    before the last is kept as ``<its work_dir>/result.pt`` (a temporary folder without one); the
+    last is ``out``, whose compression record names every earlier stage (``source_compression``) and
+    the unpruned parent (``parent_sha256``). Returns the last stage's summary with ``stages``, the
+    summaries of all."""
+    if not stages:
+        raise ValueError("prune_stages needs at least one PruneConfig")
+    summaries: list[dict[str, Any]] = []
+    source: str | Path = checkpoint
+    with contextlib.ExitStack() as stack:
+        for i, pcfg in enumerate(stages, start=1):
+            last = i == len(stages)
+            if last:
+                target: str | Path = out
+            else:
+                folder = Path(pcfg.work_dir) if pcfg.work_dir else Path(stack.enter_context(
+                    tempfile.TemporaryDirectory(prefix="plannetx_prune_stage_")))
+                target = folder / "result.pt"
+            log.info("pruning stage %d/%d: %s -> %s", i, len(stages), source, target)
+            tag = (lambda rec, i=i: on_epoch({"stage": i, **rec})) if on_epoch is not None else None
+            summaries.append(prune_checkpoint(source, target, pcfg, cfg, on_epoch=tag))
+            source = target
+    return {**summaries[-1], "stages": summaries}
