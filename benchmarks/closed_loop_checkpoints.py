@@ -30,10 +30,11 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("planners", nargs="+", help="BACKEND or BACKEND=CHECKPOINT")
     ap.add_argument("--n", type=int, default=110, help="synthetic suite scenarios (default 110: 10 per kind)")
+    ap.add_argument("--no-commonroad", action="store_true", help="leave out the CommonRoad files")
     args = ap.parse_args()
     cfg = OcpConfig()
     scenarios = synthetic_suite(args.n, seed=0, cfg=cfg) if args.n else []
-    if CR.is_dir():
+    if CR.is_dir() and not args.no_commonroad:
         scenarios += load_commonroad(CR, cfg)
     mpc = make_planner("mpc", cfg)
     ref = {s.name: run_closed_loop(s, mpc).ego for s in scenarios}

@@ -255,6 +255,17 @@ def test_compress_fp16_recipe(tmp_path):
     assert out.exists() and out.with_suffix(".json").exists()
 
 
+def test_compress_staged_recipe_errors_are_one_line(tmp_path):
+    src = str(ROOT / "plannetx_ros" / "models" / "plannetx.pt")
+    for body, word in (("method: l1_structured\nprune: []\n", "non-empty list of mappings"),
+                       ("method: l1_structured\nprune: [1, 2]\n", "non-empty list of mappings"),
+                       ("method: l1_structured\nprune:\n  - steps: 0\n", "PruneConfig.steps")):
+        recipe = tmp_path / "r.yaml"
+        recipe.write_text(body)
+        line = _one_line_error(_run(["compress", str(recipe), src, str(tmp_path / "o.pt")]), "compress")
+        assert word in line, line
+
+
 # --------------------------------------------------------------------------------- launch and swap
 def test_launch_one_scenario_without_logger(ros_env):
     proc = _run(["launch", "--scenario", "braking", "--no-logger", "--domain-id", ros_env["ROS_DOMAIN_ID"],
