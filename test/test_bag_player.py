@@ -12,7 +12,7 @@ pytest.importorskip("rclpy")
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.qos import ReliabilityPolicy  # noqa: E402
+from rclpy.qos import HistoryPolicy, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
@@ -100,3 +100,18 @@ def test_bag_player_console_script_rejects_bad_input_in_one_line(tmp_path, ros_e
                              env=ros_env, capture_output=True, text=True, timeout=120)
         assert out.returncode == 2 and "invalid configuration" in out.stderr and "Traceback" not in out.stderr, \
             out.stderr
+
+
+def test_player_takes_history_and_depth_from_the_interface_qos_when_the_bag_has_none(ros_ctx, tmp_path):
+    # what the logger and rosbag2 record from the graph: history unknown, depth 0 (discovery carries neither)
+    with BagWriter(tmp_path / "g") as w:
+        w.add_topic(EGO_STATE_TOPIC, JOINT_TRAJECTORY, [qos_dict(history="unknown", depth=0)])
+        for k in range(3):
+            w.write(EGO_STATE_TOPIC, T0 + k * 100_000_000,
+                    to_cdr(ma.state_to_msg([float(k), 1.0, 0.0, 0.0], k * 100_000_000), JOINT_TRAJECTORY))
+    node, got, _, _ = _play(ros_ctx, tmp_path / "g", lambda n, g: n.finished, wait_for_subscribers=1, linger_s=0.2,
+                            topics=[EGO_STATE_TOPIC])
+    qos = node.pubs[EGO_STATE_TOPIC].qos_profile
+    assert (qos.history, qos.depth, qos.reliability) == (HistoryPolicy.KEEP_LAST, interface_qos().depth,
+                                                         ReliabilityPolicy.RELIABLE)
+    assert got == [0.0, 1.0, 2.0]

@@ -79,12 +79,23 @@ class BagPlayerConfig:
 
 
 def qos_from_recorded(profiles: Any) -> QoSProfile:
-    """The rclpy QoS of the first recorded offered profile (rosbags ``Qos``), else the interface QoS."""
+    """The rclpy QoS of the first recorded offered profile (rosbags ``Qos``), else the interface QoS.
+
+    A profile read from the ROS graph (what the logger and rosbag2 record) has history ``unknown`` and
+    depth 0: discovery does not carry them. Those two then come from the interface QoS (keep-last 10);
+    a writer of depth 1 loses reliable samples under load before the reader has them (seen: a played
+    drive whose ego states got no plan)."""
     if not profiles:
         return interface_qos()
     q = profiles[0]
-    history = HistoryPolicy.KEEP_ALL if q.history.name == "KEEP_ALL" else HistoryPolicy.KEEP_LAST
-    return QoSProfile(history=history, depth=max(int(q.depth), 1),
+    base = interface_qos()
+    if q.history.name == "KEEP_ALL":
+        history, depth = HistoryPolicy.KEEP_ALL, max(int(q.depth), 1)
+    elif q.history.name == "KEEP_LAST" and int(q.depth) > 0:
+        history, depth = HistoryPolicy.KEEP_LAST, int(q.depth)
+    else:
+        history, depth = base.history, base.depth
+    return QoSProfile(history=history, depth=depth,
                       reliability=ReliabilityPolicy.BEST_EFFORT if q.reliability.name == "BEST_EFFORT"
                       else ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if q.durability.name == "TRANSIENT_LOCAL"
