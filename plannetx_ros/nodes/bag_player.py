@@ -82,9 +82,8 @@ def qos_from_recorded(profiles: Any) -> QoSProfile:
     """The rclpy QoS of the first recorded offered profile (rosbags ``Qos``), else the interface QoS.
 
     A profile read from the ROS graph (what the logger and rosbag2 record) has history ``unknown`` and
-    depth 0: discovery does not carry them. Those two then come from the interface QoS (keep-last 10);
-    a writer of depth 1 loses reliable samples under load before the reader has them (seen: a played
-    drive whose ego states got no plan)."""
+    depth 0: discovery does not carry them. Those two then come from the interface QoS (keep-last 10):
+    a keep-last(1) writer may replace a reliable sample before a busy reader has it."""
     if not profiles:
         return interface_qos()
     q = profiles[0]
