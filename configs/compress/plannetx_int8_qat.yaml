@@ -1,8 +1,8 @@
 # INT8 with quantization-aware fine-tuning of every linear layer of the policy (fake-quantized
-# weights and activations, per-channel weight scales; train.train's loop, 2 epochs on 10 000
-# instances of the closed-loop data the parent was trained on, with its row term of the loss,
-# observers frozen in the last epoch), then conversion: the QAT counterpart of plannetx_int8_all.yaml
-# (the same layers in int8 after post-training calibration only).
+# weights and activations, per-channel weight scales, the quantization grid calibrated on calib_data
+# first and then held fixed; train.train's loop, 2 epochs on 10 000 instances of the closed-loop data
+# the parent was trained on, with its row term of the loss), then conversion: the QAT counterpart of
+# plannetx_int8_all.yaml (the same layers in int8 after post-training calibration only).
 #   plannetx-ros compress configs/compress/plannetx_int8_qat.yaml plannetx_ros/models/plannetx.pt \
 #       runs/compress/plannetx_int8_qat.pt
 method: int8
