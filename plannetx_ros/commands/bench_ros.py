@@ -43,7 +43,9 @@ FLOOR_NAMESPACE = "/plannetx_floor"  # the relay's topics: beside the planner's,
 
 def _stats(lat: list[float], st: list[float], inside: list[float]) -> dict[str, float]:
     over = [a - b for a, b in zip(lat, st)]
-    return {"n": len(lat), "latency_median_ms": 1e3 * _q(lat, 0.5), "latency_p99_ms": 1e3 * _q(lat, 0.99),
+    work = [a - b for a, b in zip(inside, st)]  # inside the node, ego received -> plan published, minus own solve
+    return {"n": len(lat), "node_work_median_ms": 1e3 * _q(work, 0.5), "node_work_p99_ms": 1e3 * _q(work, 0.99),
+            "latency_median_ms": 1e3 * _q(lat, 0.5), "latency_p99_ms": 1e3 * _q(lat, 0.99),
             "solve_median_ms": 1e3 * _q(st, 0.5), "solve_p99_ms": 1e3 * _q(st, 0.99),
             "overhead_median_ms": 1e3 * _q(over, 0.5), "overhead_p99_ms": 1e3 * _q(over, 0.99),
             "in_node_median_ms": 1e3 * _q(inside, 0.5), "in_node_p99_ms": 1e3 * _q(inside, 0.99),
@@ -176,7 +178,9 @@ def latency(args: argparse.Namespace) -> dict[str, Any]:
             res["target_met"] = bool(res["added_median_ms"] <= TARGET_MEDIAN_MS and res["added_p99_ms"] <= TARGET_P99_MS
                                      and res["lost"] == 0)
             line += (f" | relay median {fl['latency_median_ms']:.3f} ms, p99 {fl['latency_p99_ms']:.3f} ms | "
-                     f"added over the relay median {res['added_median_ms']:.3f} ms, p99 {res['added_p99_ms']:.3f} ms")
+                     f"added over the relay median {res['added_median_ms']:.3f} ms, p99 {res['added_p99_ms']:.3f} ms"
+                     f" | in-node work beyond the solve median {res['node_work_median_ms']:.3f} ms (relay "
+                     f"{fl['node_work_median_ms']:.3f} ms)")
         results[name] = res
         print(line, flush=True)
 
