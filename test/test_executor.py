@@ -207,6 +207,7 @@ def test_floor_relay_in_its_namespace_answers_with_the_stamp(domain_id, ros_env,
         _wait_exit(relay, 20)
 
 
+@pytest.mark.slow
 def test_bench_ros_floor_reports_added_latency_per_backend(tmp_path, ros_env):
     out = tmp_path / "latency.json"
     proc = subprocess.run(CLI + ["bench", "ros", "--floor", "--count", "5",
