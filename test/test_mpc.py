@@ -242,18 +242,27 @@ def test_branching_rules_reach_the_same_optimum(mpc, branching):
 
 @pytest.mark.slow   # a fresh process planning with IPOPT
 def test_without_a_compiler_the_mpc_falls_back_to_casadi(tmp_path):
-    """A fresh process with an empty cache ($PLANNETX_CACHE_DIR) and no compiler ($CC names none)."""
+    """A fresh process on a source tree without built libraries (a copy of the package), an empty cache
+    ($PLANNETX_CACHE_DIR) and no compiler ($CC names none)."""
     import os
+    import shutil
     import subprocess
     import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    for name in ("plannetx_ros", "msg_adapters"):
+        shutil.copytree(root / name, tmp_path / "src" / name, ignore=shutil.ignore_patterns("*.so", "__pycache__"))
 
     code = ("import math, numpy as np; from plannetx_ros.core.planners import make_planner; "
             "from plannetx_ros.core.types import PlanningProblem; p = make_planner('mpc', warm_start=False); "
             "plan = p.plan(PlanningProblem(x0=np.array([0.0, 20.0, 0.0, 0.0]), lead=None, "
             "speed_limit=(25.0, 25.0, math.inf))); "
             "print(p.engine, plan.status.success, bool(np.all(np.isfinite(plan.states))))")
-    env = dict(os.environ, PLANNETX_CACHE_DIR=str(tmp_path), CC=str(tmp_path / "no-such-compiler"))
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env)
+    env = dict(os.environ, PLANNETX_CACHE_DIR=str(tmp_path / "cache"), CC=str(tmp_path / "no-such-compiler"),
+               PYTHONPATH=str(tmp_path / "src"))
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env,
+                       cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["casadi", "True", "True"], r.stdout + r.stderr
 
