@@ -4,7 +4,9 @@
    g += h_j W[:, j] over the nonzero h_j only (ReLU zeros skipped without a branch per column),
    with the outputs in blocks of CH floats kept in vector registers: no horizontal sums and no
    dependency chain through one accumulator (measured: 3.8 us per 256x256 layer vs 10 us for the
-   row-by-row dot products, half the inputs zero, this machine). */
+   row-by-row dot products, half the inputs zero, this machine); the outputs past the last block of
+   CH in blocks of 8 (a scalar tail, with its strided loads and one dependency chain, made a width-74
+   roll-out 4x slower than a width-64 one). */
 #include <math.h>
 #include <string.h>
 #define HMAX 1024
@@ -55,7 +57,16 @@ static void hidden_layer(int H, const float *Wt, const float *b, const float *h,
         for (int t = 0; t < 8; ++t)
             for (int e = 0; e < 8; ++e) { float v = acc[t][e]; g[i0 + 8 * t + e] = v > 0.f ? v : 0.f; }
     }
-    for (int i = i0; i < H; ++i) {  /* widths that are not a multiple of CH */
+    for (; i0 + 8 <= H; i0 += 8) {  /* the rest of the outputs 8 at a time (one vector accumulator) */
+        v8 a0 = *(const v8u *)(b + i0);
+        for (int q = 0; q < m; ++q) {
+            const float hj = h[nz[q]];
+            const v8 hv = {hj, hj, hj, hj, hj, hj, hj, hj};
+            a0 += hv * *(const v8u *)(Wt + (long)nz[q] * H + i0);
+        }
+        for (int e = 0; e < 8; ++e) { float v = a0[e]; g[i0 + e] = v > 0.f ? v : 0.f; }
+    }
+    for (int i = i0; i < H; ++i) {  /* widths that are not a multiple of 8 (fast.py pads to one) */
         float acc = b[i];
         for (int q = 0; q < m; ++q) acc += h[nz[q]] * Wt[(long)nz[q] * H + i];
         g[i] = acc > 0.f ? acc : 0.f;
@@ -130,6 +141,15 @@ void plx_plan(int n, int H, int nh, int nl, const double *P, const int *look, co
                 for (int t = 0; t < 8; ++t) a[t] += fv * *(const v8u *)(w + 8 * t);
             }
             for (int t = 0; t < 8; ++t) *(v8u *)(o + i0 + 8 * t) = a[t];
+        }
+        for (; i0 + 8 <= H; i0 += 8) {
+            v8 a0 = *(const v8u *)(c1 + i0);
+            for (int c = 0; c < nf; ++c) {
+                const float fc = f[c];
+                const v8 fv = {fc, fc, fc, fc, fc, fc, fc, fc};
+                a0 += fv * *(const v8u *)(wp + (long)c * H + i0);
+            }
+            *(v8u *)(o + i0) = a0;
         }
         for (int i = i0; i < H; ++i) {
             float acc = c1[i];

@@ -74,13 +74,6 @@ class TrainConfig:
     (importance sampling; the weight is at most 1 / sampling_mix). Why: the test error is dominated
     by a few hard instances (the worst 1 % carry half of the trajectory MSE), which uniform
     batches visit once per epoch.
-    sampling: how an epoch's n training instances are drawn. ``uniform``: a permutation (each once).
-    ``loss``: with replacement, instance i with probability p_i = sampling_mix / n + (1 - sampling_mix)
-    * l_i / sum(l), l_i its latest per-instance training loss (scored once at the start, then updated
-    whenever it is in a batch), and its loss weighted by 1 / (n p_i), so the objective is unchanged
-    (importance sampling; the weight is at most 1 / sampling_mix). Why: the test error is dominated
-    by a few hard instances (the worst 1 % carry half of the trajectory MSE), which uniform
-    batches visit once per epoch.
     """
 
     model: str = "plannetx"
