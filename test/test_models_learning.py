@@ -361,6 +361,22 @@ def test_drop_box_breaking_leaves_out_expert_plans_that_break_a_box(tmp_path, ti
         broken.select(np.ones(3, dtype=bool), "bad")
 
 
+def test_a_resumed_run_past_stop_after_trains_no_more_and_writes_its_test_metrics(tmp_path, tiny):
+    """A run stopped by stop_after, resumed with the same settings: no further epoch (its weights
+    are unchanged) and the best checkpoint carries the test metrics."""
+    from plannetx_ros.core.learning.checkpoint import read_checkpoint
+    from plannetx_ros.core.learning.train import train
+
+    cfg = TrainConfig(model="plannetx", width=16, depth=1, batch_size=8, epochs=3, stop_after=1, seed=2,
+                      out=str(tmp_path / "run"))
+    train(cfg, CFG, tiny, tiny)
+    before = (tmp_path / "run" / "last.pt").read_bytes()
+    summary = train(cfg, CFG, tiny, tiny, test_data=tiny)
+    assert (tmp_path / "run" / "last.pt").read_bytes() == before
+    assert len((tmp_path / "run" / "metrics.jsonl").read_text().splitlines()) == 1
+    assert read_checkpoint(tmp_path / "run" / "best.pt")["metrics"]["test"] == summary["test"]
+
+
 def test_a_model_first_run_in_inference_mode_still_trains(tiny):
     torch.manual_seed(0)
     m = PlanNetX(CFG, width=16, depth=1)

@@ -9,11 +9,14 @@
 #      loss and a weight average over ~100 steps, model selection on the states the policy visits
 #      (val_pol) and the widened distribution (8 epochs, at most 40 min). Stage 2 alone is
 #      configs/compress/plannetx_pruned_ft.yaml.
-# Reproduce the shipped artefact (data/dagger, data/wide: the recipe in configs/train/plannetx.yaml):
+# The shipped artefact's parent is round 4 of configs/train/plannetx.yaml, kept as
+# configs/train/init/plannetx_round4.pt (sha256 f784c1ac..., in the artefact's metadata); the shipped
+# plannetx.pt is round 5. Reproduce it (data/dagger, data/wide: the recipe in configs/train/plannetx.yaml):
 #   plannetx-ros dataset --out data/compress --train 20000 --val 5000 --test 5000 --overspeed
 #   plannetx-ros dataset --out data/compress_ft --splits train --train 100000 --seed 7 --overspeed
-#   plannetx-ros compress configs/compress/plannetx_pruned.yaml plannetx_ros/models/plannetx.pt \
+#   plannetx-ros compress configs/compress/plannetx_pruned.yaml configs/train/init/plannetx_round4.pt \
 #       plannetx_ros/models/plannetx_pruned.pt --overwrite
+# (with plannetx_ros/models/plannetx.pt as the parent it derives the pruned model of the shipped one)
 method: l1_structured
 prune:
   - train_data: data/compress_ft/train

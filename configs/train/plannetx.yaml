@@ -159,6 +159,7 @@ rounds:
       lr_final_factor: 0.03
       batch_size: 256
       epochs: 4
+      stop_after: 1   # the shipped model: epoch 1 of the 4-epoch schedule (the CPU budget here)
       w_violation: 1.0
       seed: 5
       gamma: 0.98

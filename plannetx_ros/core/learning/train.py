@@ -394,7 +394,9 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
         with open(out / "metrics.jsonl", "w", encoding="utf-8") as fh:
             fh.writelines(json.dumps(r) + "\n" for r in lines)
     summary: dict[str, Any] = {}
-    for epoch in range(start_epoch, tcfg.epochs):
+    # a resumed run that already reached stop_after trains nothing more (its test metrics still follow)
+    end_epoch = min(tcfg.epochs, tcfg.stop_after) if tcfg.stop_after else tcfg.epochs
+    for epoch in range(start_epoch, end_epoch):
         model.train()
         if score is None:
             perm, weight = torch.randperm(n, generator=gen), None
