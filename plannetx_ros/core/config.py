@@ -93,11 +93,7 @@ class OcpConfig:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> "OcpConfig":
         """Build from a mapping; unknown keys raise ``ValueError`` listing the valid ones."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise ValueError(f"OcpConfig: unknown field(s) {unknown}; valid fields: {sorted(names)}")
-        return cls(**dict(data))
+        return config_from_mapping(cls, data)
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "OcpConfig":
@@ -115,6 +111,16 @@ class OcpConfig:
         """Stable short hash of the configuration (used to tag datasets and checkpoints)."""
         blob = json.dumps(self.to_dict(), sort_keys=True).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def config_from_mapping(cls: Any, data: Mapping[str, Any]) -> Any:
+    """``cls(**data)`` for a config dataclass; unknown keys raise ``ValueError`` naming them and the
+    valid fields (the one check every component's ``from_dict``/``from_yaml`` uses)."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ValueError(f"{cls.__name__}: unknown field(s) {unknown}; valid fields: {sorted(names)}")
+    return cls(**dict(data))
 
 
 def _unwrap_ros_params(data: dict) -> dict:

@@ -38,7 +38,7 @@ import torch
 import yaml
 from torch import nn
 
-from ..config import OcpConfig
+from ..config import OcpConfig, config_from_mapping
 from . import dataset as ds
 from .artefact import check_ocp_config, file_sha256
 from .checkpoint import load_checkpoint
@@ -126,11 +126,7 @@ class QuantizeConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "QuantizeConfig":
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise ValueError(f"QuantizeConfig: unknown field(s) {unknown}; valid fields: {sorted(names)}")
-        return cls(**data)
+        return config_from_mapping(cls, data)
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "QuantizeConfig":

@@ -36,7 +36,7 @@ import yaml
 from torch import nn
 from torch.nn.utils import prune
 
-from ..config import OcpConfig
+from ..config import OcpConfig, config_from_mapping
 from . import dataset as ds
 from .artefact import file_sha256
 from .checkpoint import load_checkpoint, make_payload, save_checkpoint
@@ -127,11 +127,7 @@ class PruneConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "PruneConfig":
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise ValueError(f"PruneConfig: unknown field(s) {unknown}; valid fields: {sorted(names)}")
-        return cls(**data)
+        return config_from_mapping(cls, data)
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "PruneConfig":

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 import yaml
 
-from ..config import OcpConfig
+from ..config import OcpConfig, config_from_mapping
 from . import dataset as ds
 from .checkpoint import BACKENDS, make_payload, save_checkpoint
 from .evaluate import evaluate_model
@@ -159,11 +159,7 @@ class TrainConfig:
         if "train" in data and isinstance(data["train"], dict):
             data = data["train"]
         data.update({k: v for k, v in overrides.items() if v is not None})
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise ValueError(f"TrainConfig: unknown field(s) {unknown}; valid fields: {sorted(names)}")
-        return cls(**data)
+        return config_from_mapping(cls, data)
 
 
 def build_for(tcfg: TrainConfig, cfg: OcpConfig) -> torch.nn.Module:
