@@ -17,7 +17,7 @@ NET = {"model": "plannetx", "width": 16, "depth": 1, "lookahead": [1, 2], "batch
        "threads": 1, "lr": 0.001, "seed": 0}
 
 
-def _recipe(agg_seed: int = 100_000, lr: float = 0.001) -> dict:
+def _recipe(agg_seed: int = 100_000, lr: float = 0.001, stop_after: int = 1) -> dict:
     return {
         "datasets": [{"out": "data/tiny", "train": 200, "val": 40, "test": 40, "shard_size": 100, "seed": 3}],
         "rounds": [
@@ -26,7 +26,8 @@ def _recipe(agg_seed: int = 100_000, lr: float = 0.001) -> dict:
             {"name": "r1",
              "aggregate": [{"out": "data/agg", "policy": "plannetx", "checkpoint": "runs/r0/best.pt",
                             "kinds": "braking", "n_per_kind": 1, "seed": agg_seed, "beta": 0, "rng_seed": 1}],
-             "train": {**NET, "lr": lr, "init_from": "runs/r0/best.pt", "train_data": "data/agg,data/tiny/train",
+             "train": {**NET, "lr": lr, "epochs": 2, "stop_after": stop_after, "init_from": "runs/r0/best.pt",
+                       "train_data": "data/agg,data/tiny/train",
                        "val_data": "data/tiny/val", "test_data": "data/tiny/test", "out": "runs/r1"}},
         ],
         "export": "models/tiny.pt",
@@ -94,6 +95,18 @@ def test_recipe_end_to_end_resume_and_refusals(tmp_path, monkeypatch, capsys):
     assert "models/tiny.pt exists and differs" in capsys.readouterr().err
     assert main(["recipe", path, "--overwrite"]) == 0
     capsys.readouterr()
+    assert (tmp_path / "models/tiny.pt").read_bytes() == (tmp_path / "runs/r1/best.pt").read_bytes()
+
+    # the last round resumed past its stop_after: the export, "done" before the round ran, is checked again
+    # after it (the retrained best.pt differs from the exported file) and refused without --overwrite
+    before = (tmp_path / "models/tiny.pt").read_bytes()
+    longer = _write(tmp_path / "longer.yaml", _recipe(stop_after=2))
+    assert main(["recipe", longer, "--no-progress"]) == 2
+    captured = capsys.readouterr()
+    assert "== step 4/5 done" in captured.out and "models/tiny.pt exists and differs" in captured.err
+    assert (tmp_path / "models/tiny.pt").read_bytes() == before != (tmp_path / "runs/r1/best.pt").read_bytes()
+    assert main(["recipe", longer, "--overwrite"]) == 0
+    assert _states(capsys.readouterr().out) == ["done"] * 4 + ["todo"]
     assert (tmp_path / "models/tiny.pt").read_bytes() == (tmp_path / "runs/r1/best.pt").read_bytes()
 
 

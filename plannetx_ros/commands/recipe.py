@@ -151,15 +151,16 @@ def run(args: argparse.Namespace) -> int:
         return 0
     t_all = time.perf_counter()
     for i, (_step, status, line, (kind, what)) in enumerate(plan):
-        if status.state == "done":
-            continue
         if kind == "export":
-            # the run it copies may have been trained by an earlier step of this invocation
+            # the run it copies may have been trained by an earlier step of this invocation, so its state
+            # at planning time ("done": the same bytes) says nothing about the state now
             from ..core.learning.recipe import export_status
 
-            now = export_status(what.options["from"], what.out)
-            if now.state == "mismatch" and not args.overwrite:
-                raise ValueError(f"step {i + 1} refused: {now.why}")
+            status = export_status(what.options["from"], what.out)
+            if status.state == "mismatch" and not args.overwrite:
+                raise ValueError(f"step {i + 1} refused: {status.why}")
+        if status.state == "done":
+            continue
         print(f"== step {i + 1}/{len(plan)}: {line}", flush=True)
         t0 = time.perf_counter()
         if kind == "dataset":
