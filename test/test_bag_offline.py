@@ -49,9 +49,9 @@ def _ego_cdr(x, stamp):
 
 
 def write_closed_loop_bag(path: Path, scenario: str = "cut_in_1", planner: str = "mpc", steps: int = 15,
-                          plans: bool = True) -> Path:
+                          plans: bool = True, step_ns: int = 50_000_000) -> Path:
     """A bag as the three nodes record it: the core simulator driven by ``planner`` (inputs, plans,
-    controls, statuses; log times 50 ms apart)."""
+    controls, statuses; the steps' log times ``step_ns`` apart)."""
     sc = parse_scenario(scenario, None, CFG)
     sim = ClosedLoopSim(sc, CFG)
     p = make_planner(planner, CFG)
@@ -75,7 +75,7 @@ def write_closed_loop_bag(path: Path, scenario: str = "cut_in_1", planner: str =
                 w.write(CONTROLS_TOPIC, t + 4, ctrl)
                 w.write(PLANNER_STATUS_TOPIC, t + 5, to_cdr(ma.status_to_msg(plan.status, stamp, planner,
                                                                              {"event": "plan"}), DIAGNOSTIC_ARRAY))
-            t += 50_000_000
+            t += step_ns
             if k < steps:
                 sim.step(float(plan.controls[0]))
     return path

@@ -75,7 +75,7 @@ def _best_effort():
 def test_player_start_offset_rate_and_recorded_qos(ros_ctx, tmp_path):
     bag = _bag(tmp_path / "b")
     node, got, _, wall = _play(ros_ctx, bag, lambda n, g: n.finished, rate=4.0, start_offset_s=0.5,
-                               wait_for_subscribers=1, linger_s=0.5, topics=[EGO_STATE_TOPIC])
+                               wait_for_subscribers=1, topics=[EGO_STATE_TOPIC])
     assert list(node.pubs) == [EGO_STATE_TOPIC]  # the selection; the speed limit topic is not played
     assert node.pubs[EGO_STATE_TOPIC].qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
     assert node.pubs[EGO_STATE_TOPIC].qos_profile.depth == 3
@@ -109,7 +109,7 @@ def test_player_takes_history_and_depth_from_the_interface_qos_when_the_bag_has_
         for k in range(3):
             w.write(EGO_STATE_TOPIC, T0 + k * 100_000_000,
                     to_cdr(ma.state_to_msg([float(k), 1.0, 0.0, 0.0], k * 100_000_000), JOINT_TRAJECTORY))
-    node, got, _, _ = _play(ros_ctx, tmp_path / "g", lambda n, g: n.finished, wait_for_subscribers=1, linger_s=0.2,
+    node, got, _, _ = _play(ros_ctx, tmp_path / "g", lambda n, g: n.finished, wait_for_subscribers=1,
                             topics=[EGO_STATE_TOPIC])
     qos = node.pubs[EGO_STATE_TOPIC].qos_profile
     assert (qos.history, qos.depth, qos.reliability) == (HistoryPolicy.KEEP_LAST, interface_qos().depth,

@@ -6,6 +6,7 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -22,6 +23,7 @@ from msg_adapters.topics import (  # noqa: E402
     EGO_STATE_TOPIC,
     LEAD_PREDICTION_TOPIC,
     LOGGER_STATUS_TOPIC,
+    PLAN_TOPIC,
     PLANNER_STATUS_TOPIC,
     SPEED_LIMIT_TOPIC,
     interface_qos,
@@ -29,7 +31,7 @@ from msg_adapters.topics import (  # noqa: E402
 )
 from plannetx_ros.commands._ros_client import RosClient  # noqa: E402
 from plannetx_ros.commands.launch import STOP_ORDER, NodeGroup, run_loop  # noqa: E402
-from plannetx_ros.offline import bag_info, load_run  # noqa: E402
+from plannetx_ros.offline import bag_info, load_run, read_messages  # noqa: E402
 from plannetx_ros.offline.bagfile import validate_mcap  # noqa: E402
 
 TS = get_typestore(Stores.ROS2_JAZZY)
@@ -86,33 +88,47 @@ def test_sigkill_mid_run_then_reindex_recovers_everything_flushed(domain_id, ros
 @pytest.mark.slow
 def test_bag_player_feeds_a_live_planner_every_recorded_ego_state_gets_its_plan(domain_id, ros_env, tmp_path,
                                                                                monkeypatch):
+    # Steps logged 2 ms apart (what a logger that stalled and then took its queue records): played on
+    # that schedule they come faster than the planner answers, and its keep-last input queue would
+    # drop the oldest; three plays into one planner and one logger, each a fresh player process.
     _env(monkeypatch, ros_env)
-    src = write_closed_loop_bag(tmp_path / "src", planner="mpc", steps=15)
+    src = write_closed_loop_bag(tmp_path / "src", planner="mpc", steps=27, step_ns=2_000_000)
     out = tmp_path / "answers"
+    plays = 3
     group = NodeGroup(domain_id, log_dir=tmp_path / "logs")
     try:
         group.start("mcap_logger", {"output": str(out)})
         group.start("planner", {"planner": "mpc", "preload_planners": ["mpc"]})
-        player = subprocess.Popen(
-            [sys.executable, "-m", "plannetx_ros.nodes.bag_player", "--ros-args", "-p", f"bag:={src}",
-             "-p", "rate:=0.5", "-p", "wait_for_subscribers:=2", "-p",
-             f"topics:=['{EGO_STATE_TOPIC}','{LEAD_PREDICTION_TOPIC}','{SPEED_LIMIT_TOPIC}']"],
-            env=group.env, stdout=open(tmp_path / "player.log", "w"), stderr=subprocess.STDOUT)
-        try:
-            assert player.wait(120) == 0, (tmp_path / "player.log").read_text()
-        finally:
-            if player.poll() is None:
-                player.kill()
-                player.wait()
+        for i in range(plays):
+            log = tmp_path / f"player{i}.log"
+            with open(log, "w") as fh:
+                player = subprocess.Popen(
+                    [sys.executable, "-m", "plannetx_ros.nodes.bag_player", "--ros-args", "-p", f"bag:={src}",
+                     "-p", "wait_for_subscribers:=2", "-p",
+                     f"topics:=['{EGO_STATE_TOPIC}','{LEAD_PREDICTION_TOPIC}','{SPEED_LIMIT_TOPIC}']"],
+                    env=group.env, stdout=fh, stderr=subprocess.STDOUT)
+                try:
+                    assert player.wait(180) == 0, log.read_text()
+                finally:
+                    if player.poll() is None:
+                        player.kill()
+                        player.wait()
+            text = log.read_text()
+            assert "playing 84 messages" in text and "without" not in text and "no plan" not in text, text
     finally:
         rcs = group.stop(order=STOP_ORDER)
     assert rcs == {"mcap_logger": 0, "planner": 0}, rcs
-    rec, ans = load_run(src), load_run(out)
-    assert sorted(ans.ego) == sorted(rec.ego) and len(rec.ego) == 16
-    assert sorted(ans.plans) == sorted(rec.ego)  # every recorded ego state got a plan with its stamp
+    rec = load_run(src)
+    assert len(rec.ego) == 28
+    counts: dict = {EGO_STATE_TOPIC: Counter(), PLAN_TOPIC: Counter()}
+    for topic, _, msg in read_messages(out, list(counts)):
+        counts[topic][ma.msg_stamp_ns(msg)] += 1
+    # every recorded ego state is in the new bag once per play, and so is a plan with its stamp
+    assert counts[EGO_STATE_TOPIC] == Counter({s: plays for s in rec.ego})
+    assert counts[PLAN_TOPIC] == Counter({s: plays for s in rec.ego})
+    ans = load_run(out)
     for s in rec.ego:  # the live mpc planner re-plans what the recorded one planned
         np.testing.assert_allclose(ans.plans[s], rec.plans[s], atol=1e-6)
-    assert "playing 48 messages" in (tmp_path / "player.log").read_text()
 
 
 @pytest.mark.slow

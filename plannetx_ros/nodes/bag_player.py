@@ -10,9 +10,19 @@ the scenario inputs and ``/clock``, so a live planner answers instead of the rec
 offered (``offered_qos_profiles``), else the interface QoS. ``clock_hz`` > 0 publishes the bag's
 playback time (recorded log time) on ``/clock`` at that rate (for a bag without a recorded
 ``/clock``). ``loop`` starts again at the end. Before the first message the node waits until every
-played topic has ``wait_for_subscribers`` matched subscriptions (at most ``wait_timeout_s``); after the
-last it keeps its publishers for ``linger_s``, so subscribers take every sample before the process
-exits.
+played topic has ``wait_for_subscribers`` matched subscriptions (at most ``wait_timeout_s``).
+
+A live planner answers more slowly than the recorded log times may follow each other: the logger
+stamps a message when its callback runs, so after a stall of the logger a run's ego states sit in
+the bag a few milliseconds apart, and a planner whose input queue (keep-last ``qos_depth``) fills
+up while it solves loses the oldest ones. With ``wait_for_plans`` (while a planner publishes
+``planner/plan``), the player therefore publishes nothing after an ego state until the plan with its
+stamp arrived (at most ``plan_timeout_s``); the rest of the schedule moves by that wait. After the
+last message it keeps its publishers until every subscription acknowledged every sample, the last
+ego state got its plan and, with ``wait_for_logger`` (while ``mcap_logger/status`` has a publisher),
+the logger reports every message this node published and every plan it received (at most
+``end_timeout_s``; then it names what is missing): a sample a subscriber has not taken yet is lost
+when its publisher's process exits.
 """
 from __future__ import annotations
 
@@ -21,8 +31,12 @@ import time
 from typing import Any, Optional
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from trajectory_msgs.msg import JointTrajectory
 
 import msg_adapters as ma
 from msg_adapters.topics import (
@@ -30,10 +44,13 @@ from msg_adapters.topics import (
     CLOCK_TYPE,
     EGO_STATE_TOPIC,
     LEAD_PREDICTION_TOPIC,
+    LOGGER_STATUS_TOPIC,
     NAMESPACE,
+    PLAN_TOPIC,
     SCENARIO_STATUS_TOPIC,
     SPEED_LIMIT_TOPIC,
     interface_qos,
+    logger_status_qos,
     message_class,
 )
 
@@ -49,7 +66,11 @@ class BagPlayerConfig:
     bag's first seconds; loop: play again at the end; topics: fully qualified names to play ('*' =
     all); clock_hz [Hz]: publish the playback time on /clock (0 = off); wait_for_subscribers: start
     once every played topic has this many subscriptions; wait_timeout_s [s, wall]: start anyway after
-    this; linger_s [s, wall]: keep publishers after the last message; exit_on_done: exit at the end."""
+    this; wait_for_plans: publish nothing after an ego state until a live planner's plan with its stamp
+    arrived; plan_timeout_s [s, wall]: the longest such wait; wait_for_logger: at the end, wait until a
+    live logger reports every message published and every plan received; end_timeout_s [s, wall]: the
+    longest wait after the last message (acknowledgements, last plan, logger); exit_on_done: exit at
+    the end."""
 
     bag: str = ""
     rate: float = 1.0
@@ -59,7 +80,10 @@ class BagPlayerConfig:
     clock_hz: float = 0.0
     wait_for_subscribers: int = 0
     wait_timeout_s: float = 30.0
-    linger_s: float = 1.0
+    wait_for_plans: bool = True
+    plan_timeout_s: float = 5.0
+    wait_for_logger: bool = True
+    end_timeout_s: float = 30.0
     exit_on_done: bool = True
 
     def __post_init__(self) -> None:
@@ -69,13 +93,17 @@ class BagPlayerConfig:
         if not self.topics:
             raise ValueError("topics: must not be empty (use ['*'] for every recorded topic)")
         for name, lo, hi in (("rate", 1e-3, 1e3), ("start_offset_s", 0.0, 1e9), ("clock_hz", 0.0, 1e4),
-                             ("wait_timeout_s", 0.0, 3600.0), ("linger_s", 0.0, 3600.0)):
+                             ("wait_timeout_s", 0.0, 3600.0), ("plan_timeout_s", 0.0, 3600.0),
+                             ("end_timeout_s", 0.0, 3600.0)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi:
                 raise ValueError(f"{name}: must be a number in [{lo}, {hi}], got {v!r}")
         if isinstance(self.wait_for_subscribers, bool) or not isinstance(self.wait_for_subscribers, int) \
                 or self.wait_for_subscribers < 0:
             raise ValueError(f"wait_for_subscribers: must be an int >= 0, got {self.wait_for_subscribers!r}")
+        for name in ("loop", "wait_for_plans", "wait_for_logger", "exit_on_done"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}: must be a bool, got {getattr(self, name)!r}")
 
 
 def qos_from_recorded(profiles: Any) -> QoSProfile:
@@ -134,8 +162,14 @@ class BagPlayerNode(Node):
         d("wait_for_subscribers", 0, descriptor("start once every played topic has this many subscriptions",
                                                 int_range=(0, 100), **ro))
         d("wait_timeout_s", 30.0, descriptor("start anyway after this wall time", float_range=(0.0, 3600.0), **ro))
-        d("linger_s", 1.0, descriptor("keep the publishers this long after the last message",
-                                      float_range=(0.0, 3600.0), **ro))
+        d("wait_for_plans", True, descriptor("while a planner publishes planner/plan, publish nothing after an ego "
+                                             "state until the plan with its stamp arrived", **ro))
+        d("plan_timeout_s", 5.0, descriptor("the longest wait for the plan of an ego state (wall s)",
+                                            float_range=(0.0, 3600.0), **ro))
+        d("wait_for_logger", True, descriptor("while mcap_logger/status has a publisher, exit only once the logger "
+                                              "reports every message published and every plan received", **ro))
+        d("end_timeout_s", 30.0, descriptor("the longest wait after the last message for acknowledgements, the last "
+                                            "plan and the logger (wall s)", float_range=(0.0, 3600.0), **ro))
         d("exit_on_done", True, descriptor("exit when the bag has been played (not with loop)", **ro))
         names = [f.name for f in dataclasses.fields(BagPlayerConfig)]
         self.config = BagPlayerConfig(**{n: self.get_parameter(n).value for n in names})
@@ -152,6 +186,18 @@ class BagPlayerNode(Node):
         if not self._selected:
             raise ValueError(f"start_offset_s: {self.config.start_offset_s:g} s is past the bag's end")
         self.published: dict[str, int] = {t: 0 for t in self.pubs}
+        # the header stamp of every selected ego state (None for other topics): what a plan answers
+        self._ego_stamps = [ma.msg_stamp_ns(deserialize_message(raw, JointTrajectory)) if topic == EGO_STATE_TOPIC
+                            else None for topic, _, raw in self._selected]
+        self.plan_stamps: set[int] = set()  # stamps of the plans received
+        self.plans_received = 0
+        self.unanswered: list[int] = []     # ego stamps whose plan did not come within plan_timeout_s
+        self._await: Optional[tuple[int, float]] = None  # (ego stamp, wall time published) awaiting its plan
+        self.sub_plan = self.create_subscription(JointTrajectory, PLAN_TOPIC, self._on_plan, interface_qos(1000))
+        self._logger_counts: Optional[dict[str, int]] = None  # the latest mcap_logger/status counts
+        self._logger_base: dict[str, int] = {}                # ... when playback started
+        self.sub_logger = self.create_subscription(DiagnosticArray, LOGGER_STATUS_TOPIC, self._on_logger_status,
+                                                   logger_status_qos())
         self.loops = 0
         self._i = 0
         self._wall0: Optional[float] = None
@@ -163,9 +209,28 @@ class BagPlayerNode(Node):
         self.get_logger().info(f"playing {len(self._selected)} messages on {len(self.pubs)} topic(s) from "
                                f"{self.config.bag} ({span:.2f} s recorded, rate {self.config.rate:g})")
 
+    def _on_plan(self, msg: JointTrajectory) -> None:
+        try:
+            self.plan_stamps.add(ma.msg_stamp_ns(msg))
+        except ValueError:
+            return
+        self.plans_received += 1
+
+    def _on_logger_status(self, msg: DiagnosticArray) -> None:
+        try:
+            values, _ = ma.msg_to_status(msg, ma.LOGGER_STATUS_NAME)
+            self._logger_counts = {k[len("count:"):]: int(v) for k, v in values.items() if k.startswith("count:")}
+        except (ValueError, KeyError):
+            pass
+
+    def _logger_live(self) -> bool:
+        return self.config.wait_for_logger and self.sub_logger.get_publisher_count() > 0
+
     def _ready(self) -> bool:
         n = self.config.wait_for_subscribers
-        if all(p.get_subscription_count() >= n for p in self.pubs.values()):
+        # a live logger's latched status gives the counts this playback's messages add to
+        logger_known = not self._logger_live() or self._logger_counts is not None
+        if all(p.get_subscription_count() >= n for p in self.pubs.values()) and logger_known:
             return True
         if time.monotonic() - self._waiting_since > self.config.wait_timeout_s:
             self.get_logger().warning(f"starting after {self.config.wait_timeout_s:g} s without {n} subscriber(s) on "
@@ -182,6 +247,43 @@ class BagPlayerNode(Node):
         """The bag time being played at monotonic wall time ``now``."""
         return self.t_start_ns + int((now - (self._wall0 or now)) * self.config.rate * 1e9)
 
+    def _waiting_for_plan(self, now: float) -> bool:
+        """True while the last published ego state awaits its plan (released by the plan, a timeout or
+        the planner leaving the graph); on release the rest of the schedule moves by the time waited."""
+        if self._await is None:
+            return False
+        stamp, since = self._await
+        if stamp not in self.plan_stamps:
+            if self.sub_plan.get_publisher_count() > 0 and now - since < self.config.plan_timeout_s:
+                return True
+            self.unanswered.append(stamp)
+            self.get_logger().warning(f"no plan for the ego state with stamp {stamp} after {now - since:.2f} s")
+        self._await = None
+        if self._wall0 is not None and self._i < len(self._selected):
+            late = now - self._due(self._i)
+            if late > 0:
+                self._wall0 += late
+        return False
+
+    def _due(self, i: int) -> float:
+        return (self._wall0 or 0.0) + (self._selected[i][1] - self.t_start_ns) * 1e-9 / self.config.rate
+
+    def missing_at_end(self) -> list[str]:
+        """What the end of playback still waits for: unacknowledged topics, the last plan, the logger's counts."""
+        missing = [f"{t} not acknowledged" for t, p in self.pubs.items()
+                   if not p.wait_for_all_acked(Duration(seconds=0))]
+        if self._await is not None:
+            missing.append(f"the plan of the ego state with stamp {self._await[0]}")
+        if self._logger_live() and self._logger_counts is not None:
+            want = dict(self.published)
+            want[PLAN_TOPIC] = want.get(PLAN_TOPIC, 0) + self.plans_received
+            for t, n in want.items():
+                if t in self._logger_counts:  # a topic the logger records
+                    got = self._logger_counts[t] - self._logger_base.get(t, 0)
+                    if got < n:
+                        missing.append(f"logger has {got}/{n} of {t}")
+        return missing
+
     def step(self) -> float:
         """Publish what is due; returns the wall seconds until the next thing is due."""
         now = time.monotonic()
@@ -191,23 +293,34 @@ class BagPlayerNode(Node):
             if not self._ready():
                 return 0.02
             self._wall0 = now
+            self._logger_base = dict(self._logger_counts or {})
         if self._done_at is not None:
-            if now - self._done_at >= self.config.linger_s:
+            self._waiting_for_plan(now)
+            missing = self.missing_at_end()
+            if not missing:
                 self.finished = True
-            return 0.05
-        while self._i < len(self._selected):
+            elif now - self._done_at >= self.config.end_timeout_s:
+                self.get_logger().warning(f"exiting after {self.config.end_timeout_s:g} s without: "
+                                          + "; ".join(missing))
+                self.finished = True
+            return 0.005
+        while self._i < len(self._selected) and not self._waiting_for_plan(now):
             topic, t, raw = self._selected[self._i]
-            due = self._wall0 + (t - self.t_start_ns) * 1e-9 / self.config.rate
-            if due > now:
+            if self._due(self._i) > now:
                 break
             self.pubs[topic].publish(raw)
             self.published[topic] += 1
+            stamp = self._ego_stamps[self._i]
+            if stamp is not None and self.config.wait_for_plans and self.sub_plan.get_publisher_count() > 0:
+                self._await = (stamp, time.monotonic())
             self._i += 1
         if self.pub_clock is not None and now >= self._next_clock:
             self.pub_clock.publish(ma.clock_msg(self.playback_ns(now)))
             self._next_clock = now + 1.0 / self.config.clock_hz
         if self._i >= len(self._selected):
             if self.config.loop:
+                if self._waiting_for_plan(now):
+                    return 0.005
                 self.loops += 1
                 self._i = 0
                 self._wall0 = now
@@ -215,9 +328,10 @@ class BagPlayerNode(Node):
             self._done_at = now
             self.get_logger().info(f"played {sum(self.published.values())} messages: "
                                    + ", ".join(f"{k}={v}" for k, v in self.published.items()))
-            return 0.05
-        due = self._wall0 + (self._selected[self._i][1] - self.t_start_ns) * 1e-9 / self.config.rate
-        wait = due - time.monotonic()
+            return 0.005
+        if self._await is not None:
+            return 0.005
+        wait = self._due(self._i) - time.monotonic()
         if self.pub_clock is not None:
             wait = min(wait, self._next_clock - time.monotonic())
         return max(wait, 0.0)
