@@ -159,7 +159,6 @@ rounds:
       lr_final_factor: 0.03
       batch_size: 256
       epochs: 4
-      stop_after: 1   # the shipped model: epoch 1 of the 4-epoch schedule (the CPU budget here)
       w_violation: 1.0
       seed: 5
       gamma: 0.98
@@ -168,4 +167,66 @@ rounds:
       sampling: loss
       sampling_mix: 0.3
       drop_box_breaking: true   # expert plans that break a box: irreducible for the projected network
+  - name: round6      # round 5's model on its own states, 150 more scenarios of each of the seven kinds farthest
+                      # from the MPC; gamma 0.8 (the discount of L^x, W = I): more weight on the early stages,
+                      # which decide the applied control (BENCHMARKS.md, "Training rounds")
+    aggregate:
+      - {out: data/dagger/d5_pol, policy: plannetx, checkpoint: runs/plannetx_dagger5/best.pt,
+         n_per_kind: 100, seed: 1000000, beta: 0, rng_seed: 10, workers: 2}
+      - {out: data/dagger/d5_hard, policy: plannetx, checkpoint: runs/plannetx_dagger5/best.pt,
+         kinds: "close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low",
+         n_per_kind: 150, seed: 1100000, beta: 0, rng_seed: 11, workers: 2}
+    train:
+      init_from: runs/plannetx_dagger5/best.pt
+      model: plannetx
+      train_data: data/dagger/d5_hard,data/dagger/d5_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train,data/paper/train
+      val_data: data/paper/val,data/wide/val,data/dagger/val_pol
+      test_data: data/wide/test
+      out: runs/plannetx_dagger6_g80
+      width: 256
+      depth: 3
+      lookahead: [1, 2, 3, 4, 6, 8, 10, 13, 16, 20, 25, 30]
+      project: true
+      lr: 0.00005
+      lr_final_factor: 0.06
+      batch_size: 256
+      epochs: 2
+      w_violation: 1.0
+      seed: 6
+      gamma: 0.8
+      threads: 1
+      ema: 0.999
+      sampling: loss
+      sampling_mix: 0.3
+      drop_box_breaking: true
+  - name: round7      # round 6's model on its own states, the same kinds and counts
+    aggregate:
+      - {out: data/dagger/d6_pol, policy: plannetx, checkpoint: runs/plannetx_dagger6_g80/best.pt,
+         n_per_kind: 100, seed: 1200000, beta: 0, rng_seed: 12, workers: 2}
+      - {out: data/dagger/d6_hard, policy: plannetx, checkpoint: runs/plannetx_dagger6_g80/best.pt,
+         kinds: "close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low",
+         n_per_kind: 150, seed: 1300000, beta: 0, rng_seed: 13, workers: 2}
+    train:
+      init_from: runs/plannetx_dagger6_g80/best.pt
+      model: plannetx
+      train_data: data/dagger/d6_hard,data/dagger/d6_pol,data/dagger/d5_hard,data/dagger/d5_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train,data/paper/train
+      val_data: data/paper/val,data/wide/val,data/dagger/val_pol
+      test_data: data/wide/test
+      out: runs/plannetx_dagger7_g80
+      width: 256
+      depth: 3
+      lookahead: [1, 2, 3, 4, 6, 8, 10, 13, 16, 20, 25, 30]
+      project: true
+      lr: 0.00005
+      lr_final_factor: 0.06
+      batch_size: 256
+      epochs: 2
+      w_violation: 1.0
+      seed: 7
+      gamma: 0.8
+      threads: 1
+      ema: 0.999
+      sampling: loss
+      sampling_mix: 0.3
+      drop_box_breaking: true
 export: plannetx_ros/models/plannetx.pt
