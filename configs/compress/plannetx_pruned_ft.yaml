@@ -1,27 +1,37 @@
-# Fine-tuning of a pruned PlanNetX (the output of an l1-structured pruning run) on the closed-loop
-# data its parent was trained on (configs/train/plannetx.yaml: the states the policy and the MPC
-# visit, labelled by the MPC; the latest aggregation rounds first, capped at 40 000 instances), with
-# the parent's row term of the loss and a weight average over ~100 steps; model selection on the
-# states the policy visits (val_pol) and the widened distribution. The target is relative to the
+# Stage 3 of the shipped plannetx_pruned: fine-tuning of the pruned PlanNetX (the output of
+# configs/compress/plannetx_pruned.yaml) on its own closed-loop states (a DAgger round of the pruned
+# model: it drives the scenario kinds, the MPC labels every visited problem; twice) and all the data its
+# parent was trained on (the last round of configs/train/plannetx.yaml), with the parent's loss (gamma,
+# row term), loss-proportional sampling and a weight average; model selection on the states the
+# parent visits (val_pol), the widened and the paper's distribution. The target is relative to the
 # original model's parameters (kept in the pruned checkpoint's compression record), so this run
-# removes nothing more and only fine-tunes (about 40 min of one core):
-#   plannetx-ros compress configs/compress/plannetx_pruned_ft.yaml PRUNED.pt OUT.pt
+# removes nothing more and only fine-tunes. Reproduce the shipped artefact (after the two stages):
+#   plannetx-ros compress configs/compress/plannetx_pruned.yaml plannetx_ros/models/plannetx.pt \
+#       runs/compress/plannetx_pruned_r7.pt
+#   plannetx-ros aggregate --out data/dagger/dpr7_pol --policy plannetx --checkpoint runs/compress/plannetx_pruned_r7.pt \
+#       --n-per-kind 100 --seed 1400000 --beta 0 --rng-seed 14 --workers 2
+#   plannetx-ros aggregate --out data/dagger/dpr7_hard --policy plannetx --checkpoint runs/compress/plannetx_pruned_r7.pt \
+#       --kinds close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low \
+#       --n-per-kind 150 --seed 1500000 --beta 0 --rng-seed 15 --workers 2
+#   plannetx-ros compress configs/compress/plannetx_pruned_ft.yaml runs/compress/plannetx_pruned_r7.pt \
+#       plannetx_ros/models/plannetx_pruned.pt --overwrite
 method: l1_structured
 prune:
-  train_data: data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train
+  train_data: data/dagger/dpr7_hard,data/dagger/dpr7_pol,data/dagger/dpr7_hard,data/dagger/dpr7_pol,data/dagger/d6_hard,data/dagger/d6_pol,data/dagger/d5_hard,data/dagger/d5_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train
   val_data: data/dagger/val_pol,data/wide/val,data/paper/val
-  max_train: 40000
   max_val: 8000
   target_removed: 0.9
   steps: 1
   epochs_per_step: 0
-  final_epochs: 8
-  lr: 1.0e-4
-  lr_final_factor: 0.03
+  final_epochs: 3
+  lr: 5.0e-5
+  lr_final_factor: 0.06
   batch_size: 256
-  ema: 0.99
+  gamma: 0.8
+  ema: 0.999
+  sampling: loss
+  sampling_mix: 0.3
   w_violation: 1.0
-  seed: 1
-  threads: 1
-  time_budget_s: 2400
-  work_dir: runs/compress/plannetx_pruned_ft_steps
+  seed: 2
+  threads: 2
+  work_dir: runs/compress/plannetx_pruned_ft_steps_r7
