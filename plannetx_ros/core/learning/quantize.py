@@ -41,7 +41,7 @@ from torch import nn
 from ..config import OcpConfig, config_from_mapping
 from . import dataset as ds
 from .artefact import check_ocp_config, file_sha256
-from .checkpoint import load_checkpoint
+from .checkpoint import load_checkpoint, read_checkpoint
 from .evaluate import evaluate_model
 from .models import PlanNetX, PlanNetXEnc, build_model
 from .structured_prune import param_count
@@ -303,7 +303,7 @@ def _qat(model: PlanNetX, qcfg: QuantizeConfig, train_data: Optional[ds.ExpertDa
     with tempfile.TemporaryDirectory(prefix="plannetx_qat_") as tmp:
         train(dataclasses.replace(tcfg, out=tmp), cfg, train_data=train_data, val_data=val, on_epoch=on_epoch,
               model=model)
-        best = torch.load(Path(tmp) / "best.pt", map_location="cpu", weights_only=False)["state_dict"]
+        best = read_checkpoint(Path(tmp) / "best.pt")["state_dict"]
     model.load_state_dict(best)
 
 
