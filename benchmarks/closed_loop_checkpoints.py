@@ -1,9 +1,11 @@
 """Closed-loop distance of learned checkpoints to the MPC, per scenario kind (a development check for
 training rounds; `plannetx-ros benchmark` is the full benchmark of the registered backends).
 
-    .venv/bin/python benchmarks/closed_loop_checkpoints.py [--n 110] BACKEND[=CHECKPOINT] ...
+    .venv/bin/python benchmarks/closed_loop_checkpoints.py [--n 110] [--seed S] BACKEND[=CHECKPOINT] ...
 
-Runs the first N scenarios of the synthetic suite (kinds interleaved) and the CommonRoad files in
+Runs the first N scenarios of the synthetic suite (kinds interleaved; ``--seed``: each kind's seeds from
+S on, e.g. 50000 for scenarios that neither the benchmark suite, seeds from 0, nor the aggregation
+rounds, seeds from 100000, draw: a held-out set for choosing between checkpoints) and the CommonRoad files in
 ../shared/data/commonroad (if present) with each planner and the MPC, and prints per kind the mean
 of d_s, d_v, d_a (core/evaluation/metrics.py:trajectory_distance), the v = 0 stops, the collisions
 (events) and the share of plans whose status is not a success.
@@ -30,10 +32,12 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("planners", nargs="+", help="BACKEND or BACKEND=CHECKPOINT")
     ap.add_argument("--n", type=int, default=110, help="synthetic suite scenarios (default 110: 10 per kind)")
+    ap.add_argument("--seed", type=int, default=0, help="first scenario seed of each kind (default 0: the "
+                    "benchmark suite's scenarios)")
     ap.add_argument("--no-commonroad", action="store_true", help="leave out the CommonRoad files")
     args = ap.parse_args()
     cfg = OcpConfig()
-    scenarios = synthetic_suite(args.n, seed=0, cfg=cfg) if args.n else []
+    scenarios = synthetic_suite(args.n, seed=args.seed, cfg=cfg) if args.n else []
     if CR.is_dir() and not args.no_commonroad:
         scenarios += load_commonroad(CR, cfg)
     mpc = make_planner("mpc", cfg)

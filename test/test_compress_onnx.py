@@ -21,6 +21,7 @@ from plannetx_ros.core.learning.onnx_export import (
     ort_session,
     read_metadata,
     reference_model,
+    rollout_feed,
     sample_inputs,
 )
 from plannetx_ros.core.planners import make_planner
@@ -54,6 +55,34 @@ def test_rollout_graph_checks_and_matches_torch(source, rollout64):
     with torch.no_grad():
         Xt, Ut = model(torch.as_tensor(x0), torch.as_tensor(P))
     assert X.shape == (16, CFG.horizon + 1, 4) and U.shape == (16, CFG.horizon)
+    np.testing.assert_allclose(X, Xt.numpy(), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(U, Ut.numpy(), rtol=0, atol=1e-9)
+
+
+def test_first_stage_stop_bound_is_an_input_of_the_graph(tmp_path):
+    """The first stage's stop-without-reversal bound (a bisection) enters the exported roll-out as its
+    u0_min input, computed in C by the caller: near-standstill braking inputs, where it binds, plan
+    as in torch."""
+    torch.manual_seed(2)
+    model = PlanNetX(CFG, width=32, depth=2, lookahead=(1, 5), project=True).eval()
+    with torch.no_grad():
+        model.policy[-1].bias.fill_(-3.0)  # the network brakes hard
+    src = tmp_path / "projected.pt"
+    save_checkpoint(src, make_payload(model, "plannetx", CFG))
+    out = tmp_path / "projected.onnx"
+    export_onnx(str(src), out, what="rollout", dtype="float64")
+    x0, P = sample_inputs(CFG, 32, np.random.default_rng(2))
+    x0[:, 1] = np.linspace(0.05, 1.5, 32)
+    x0[:, 2] = np.linspace(-3.0, -0.2, 32)
+    sess = ort_session(str(out))
+    assert [i.name for i in sess.get_inputs()] == ["x0", "P", "u0_min"]
+    X, U = sess.run(None, rollout_feed(sess, CFG, x0, P))
+    ref = reference_model(load_checkpoint(str(src), CFG)[0], "float64")
+    with torch.no_grad():
+        Xt, Ut = ref(torch.as_tensor(x0), torch.as_tensor(P))
+        raw = ref.policy(torch.cat([ref.stage_features(torch.as_tensor(x0), torch.as_tensor(P)[:, 0], 0),
+                                    ref.lookahead_features(torch.as_tensor(x0), torch.as_tensor(P), 0)], dim=1))
+    assert np.any(Ut[:, 0].numpy() > raw[:, 0].numpy() * ref.u_scale + 1e-6)  # the bound raised some u_0
     np.testing.assert_allclose(X, Xt.numpy(), rtol=0, atol=1e-9)
     np.testing.assert_allclose(U, Ut.numpy(), rtol=0, atol=1e-9)
 

@@ -165,6 +165,61 @@ def test_project_control_never_reverses_an_ego_that_would_not_reverse_by_itself(
     assert raised > 30   # the draw exercised the rule
 
 
+def test_stop_margin_is_the_lowest_speed_of_the_step_and_the_best_stop(rng):
+    """dynamics.stop_margin == a dense sampling of v(t) over the applied step, the best stop's step
+    (the snap that takes the jerk to j_max) and the release at j_max until a = 0."""
+    from plannetx_ros.core.dynamics import cubic_min, stop_margin
+
+    c = CFG
+    t = np.linspace(0.0, c.t_d, 4001)
+    for _ in range(300):
+        x = np.array([0.0, rng.uniform(0, 3), rng.uniform(-5, 1), rng.uniform(-4, 4)])
+        u = rng.uniform(-30, 30)
+        v1 = x[1] + x[2] * t + x[3] * t ** 2 / 2 + u * t ** 3 / 6
+        x1 = rollout(x, [u], c.t_d)[1]
+        ub = (c.j_max - x1[3]) / c.t_d
+        v2 = x1[1] + x1[2] * t + x1[3] * t ** 2 / 2 + ub * t ** 3 / 6
+        x2 = rollout(x1, [ub], c.t_d)[1]
+        tr = np.linspace(0.0, max(-x2[2], 0.0) / c.j_max, 4001)  # the release: a from a_2 up to 0
+        v3 = x2[1] + x2[2] * tr + c.j_max * tr ** 2 / 2
+        want = min(v1.min(), v2.min(), v3.min())
+        assert stop_margin(x, u, c.t_d, c.j_max) == pytest.approx(want, abs=1e-6)
+        assert stop_margin(x, u, c.t_d, c.j_max) <= want + 1e-12
+    assert cubic_min(1.0, -2.0, 1.0, 0.0, 3.0) == pytest.approx(0.0)  # (t - 1)^2: the stationary point
+
+
+def test_first_stage_projection_keeps_a_stop_without_reversal_possible(rng):
+    """At the first stage the projected control is the least one after which the ego can still stop
+    without reversing (dynamics.stop_margin >= 0), unless the jerk box caps it; the torch rendering
+    agrees. Near-standstill braking states, the network pushing hard backwards."""
+    from plannetx_ros.core.dynamics import box_limits, discrete_matrices, project_control, settle_control, stop_margin
+    from plannetx_ros.core.learning.models import settle_control_torch
+
+    c = CFG
+    lo, hi = box_limits(c.a_min, c.a_max, c.j_min, c.j_max)
+    a_d, b_d = discrete_matrices(c.t_d)
+    states = np.column_stack([np.zeros(400), rng.uniform(0, 3, 400), rng.uniform(-5, 0.5, 400),
+                              rng.uniform(-4, 4, 400)])
+    bound = 0
+    u_lo = (c.j_min - (states @ np.array(a_d).T)[:, 3]) / c.t_d
+    u_hi = (c.j_max - (states @ np.array(a_d).T)[:, 3]) / c.t_d
+    for x, lo_u, hi_u in zip(states, u_lo, u_hi):
+        u = project_control(-200.0, x, c.t_d, lo, hi, first=True)
+        x1 = rollout(x, [u], c.t_d)[1]
+        if x1[3] < hi[1] - 1e-9:  # the jerk box did not cap it: the ego can stop without reversing
+            assert stop_margin(x, u, c.t_d, c.j_max) >= -1e-9
+        if x1[3] < hi[1] - 1e-9 and x1[2] < hi[0] - 1e-9 and u > lo_u + 1e-6:  # the stop bound decided u
+            bound += 1
+            assert u == pytest.approx(settle_control(x, c.t_d, c.j_max, lo_u, hi_u), abs=1e-8)
+            assert stop_margin(x, u - 1e-6, c.t_d, c.j_max) < 0  # the least such control
+    assert bound > 40
+    with torch.no_grad():
+        got = settle_control_torch(torch.tensor(states), torch.tensor(np.array(a_d).T), torch.tensor(np.array(b_d)),
+                                   c.t_d, c.j_max, torch.tensor(u_lo), torch.tensor(u_hi)).numpy()
+    ref = np.array([settle_control(x, c.t_d, c.j_max, a, b) for x, a, b in zip(states, u_lo, u_hi)])
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-8)
+
+
 def test_projected_rollouts_stay_at_rest_when_the_network_pushes_backwards(tiny):
     """A network that asks for negative snap at rest: every rendering (torch, numpy, C) keeps the plan
     at rest (the no-reversal rule of dynamics.project_control), as the MPC's plan at rest does."""
@@ -215,16 +270,16 @@ def test_projected_rollout_renderings_agree(cls, bias, tiny):
     lo_j, hi_j = np.r_[-np.inf, lo[1]], np.r_[np.inf, hi[1]]
     a_mattered = 0
     for i in range(8):
-        u0 = project_control(float(U_raw[i, 0]), tiny.x0[i], CFG.t_d, lo, hi)
+        u0 = project_control(float(U_raw[i, 0]), tiny.x0[i], CFG.t_d, lo, hi, first=True)
         assert float(U[i, 0]) == pytest.approx(u0, rel=1e-4, abs=1e-3)
         # every stage: the control is the core projection of the raw network output at that state
         pre = f64._pre(tiny.x0[i], tiny.P[i], CFG.horizon)
         for k in range(CFG.horizon):
             xk = X64[i, k].numpy()
             u_raw = f64._control(pre[k], *xk, float(tiny.P[i, 0, 5]))
-            want = project_control(u_raw, xk, CFG.t_d, lo, hi)
+            want = project_control(u_raw, xk, CFG.t_d, lo, hi, first=k == 0)
             assert float(U64[i, k]) == pytest.approx(want, rel=1e-9, abs=1e-9)
-            a_mattered += abs(want - project_control(u_raw, xk, CFG.t_d, lo_j, hi_j)) > 1e-6
+            a_mattered += abs(want - project_control(u_raw, xk, CFG.t_d, lo_j, hi_j, first=k == 0)) > 1e-6
         Xf, Uf = f64.plan(tiny.x0[i], tiny.P[i])
         np.testing.assert_allclose(Uf, U64[i].numpy(), rtol=1e-8, atol=1e-8)
         np.testing.assert_allclose(Xf, X64[i].numpy(), rtol=1e-8, atol=1e-8)

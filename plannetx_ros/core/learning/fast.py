@@ -19,7 +19,7 @@ from typing import Any, Optional
 import numpy as np
 import torch
 
-from ..dynamics import discrete_matrices, project_control
+from ..dynamics import discrete_matrices, project_control, settle_control, stop_margin
 from .models import BC, PlanNetX, PlanNetXEnc
 from .normalize import D_CHANGE_MAX, D_CHANGE_MIN
 from .prune import linear_layers, prune_hidden
@@ -110,11 +110,40 @@ def _native(source: Optional[str] = None):
     lib.plx_check.argtypes = [i, vp, vp, vp, vp, vp]
     lib.plx_plan.restype = None
     lib.plx_plan.argtypes = [i, i, i, i, vp, vp, vp, vp, vp, vp, vp, vp, vp, d, d, vp, vp, d, d, d, vp, vp, vp, vp]
+    lib.plx_first_floor.restype = d
+    lib.plx_first_floor.argtypes = [vp, vp, vp, vp]
     lib.plx_plan_ctx.restype = None
     lib.plx_plan_ctx.argtypes = [vp, i, vp, d]
     if source is None:
         _C_LIB = lib
     return lib
+
+
+class FirstStageFloor:
+    """``dynamics.first_stage_floor`` for one OcpConfig's dynamics and boxes, in C where the fused
+    roll-out library builds (~1 us), else in numpy: the ``u0_min`` input of the exported roll-out graph."""
+
+    def __init__(self, t_d: float, a_min: float, a_max: float, j_min: float, j_max: float) -> None:
+        from ..dynamics import box_limits
+
+        a_d, b_d = discrete_matrices(t_d)
+        self.t_d = t_d
+        self._lo, self._hi = box_limits(a_min, a_max, j_min, j_max)
+        self._a = np.ascontiguousarray(a_d, dtype=np.float64)
+        self._b = np.ascontiguousarray(b_d, dtype=np.float64)
+        self._box = np.ascontiguousarray(np.concatenate([self._lo, self._hi]), dtype=np.float64)
+        self._x = np.empty(4)
+        self._lib = _native()
+
+    def __call__(self, x0: np.ndarray) -> float:
+        """The bound [m/s^4] for state x0 (4,)."""
+        if self._lib is None:
+            from ..dynamics import first_stage_floor
+
+            return first_stage_floor(x0, self.t_d, self._lo, self._hi)
+        self._x[:] = x0
+        return float(self._lib.plx_first_floor(self._x.ctypes.data, self._a.ctypes.data, self._b.ctypes.data,
+                                               self._box.ctypes.data))
 
 
 def _plan_ctx_type():
@@ -298,7 +327,10 @@ class FastPlanNetX:
             s, v, a, j = (a00 * s + a01 * v + a02 * a + a03 * j, a11 * v + a12 * a + a13 * j, a22 * a + a23 * j,
                           a33 * j)
             if box is not None:  # dynamics.project_control, with the free response already computed
-                if v >= 0.0 and u < -v / b1:
+                if k == 0:
+                    if stop_margin(x0, u, self.t_d, float(box[3])) < 0.0:
+                        u = max(u, settle_control(x0, self.t_d, float(box[3]), (box[1] - j) / b3, (box[3] - j) / b3))
+                elif v >= 0.0 and u < -v / b1:
                     u = -v / b1
                 for low, high in (((box[0] - a) / b2, (box[2] - a) / b2), ((box[1] - j) / b3, (box[3] - j) / b3)):
                     u = low if u < low else (high if u > high else u)
@@ -317,7 +349,7 @@ class FastPlanNetX:
             return float(self._rollout_c(pre, x0, P, 1)[1][0])
         u = self._control(pre[0], float(x0[0]), float(x0[1]), float(x0[2]), float(x0[3]), float(P[0, 5]))
         if self._box is not None:
-            u = project_control(u, x0, self.t_d, self._box[:2], self._box[2:])
+            u = project_control(u, x0, self.t_d, self._box[:2], self._box[2:], first=True)
         return u
 
 

@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from ..config import OcpConfig
-from ..dynamics import box_limits, discrete_matrices
+from ..dynamics import STOP_BISECTIONS, box_limits, discrete_matrices
 from .normalize import D_CHANGE_MAX, D_CHANGE_MIN, N_STAGE, control_scale, stage_normalizer
 
 MODEL_CLASSES = ("PlanNetX", "PlanNetXEnc", "BC")
@@ -42,6 +42,53 @@ def torch_rollout(x0: torch.Tensor, U: torch.Tensor, a_d: torch.Tensor, b_d: tor
         x = x @ a_d.T + U[:, k:k + 1] * b_d
         xs.append(x)
     return torch.stack(xs, dim=1)
+
+
+def _cubic_min_torch(c0: torch.Tensor, c1: torch.Tensor, c2: torch.Tensor, c3: torch.Tensor,
+                     t_end: float) -> torch.Tensor:
+    """Torch rendering of ``dynamics.cubic_min`` (elementwise): the polynomial at the ends and at the
+    stationary points (clamped into [0, t_end], so a missing one evaluates an end again)."""
+    zero = torch.zeros_like(c0)
+    disc = 4.0 * c2 * c2 - 12.0 * c3 * c1
+    r = torch.sqrt(torch.clamp(disc, min=0.0))
+    cubic = (c3 != 0) & (disc >= 0)
+    den = torch.where(cubic, 6.0 * c3, torch.ones_like(c3))
+    quad = (c3 == 0) & (c2 != 0)
+    ts = [zero, zero + t_end, torch.where(cubic, (-2.0 * c2 + r) / den, zero),
+          torch.where(cubic, (-2.0 * c2 - r) / den, zero),
+          torch.where(quad, -c1 / torch.where(quad, 2.0 * c2, torch.ones_like(c2)), zero)]
+    vals = []
+    for t in ts:
+        t = torch.clamp(t, 0.0, t_end)
+        vals.append(c0 + t * (c1 + t * (c2 + t * c3)))
+    return torch.stack(vals, dim=0).amin(dim=0)
+
+
+def stop_margin_torch(x: torch.Tensor, u: torch.Tensor, a_t: torch.Tensor, b_d: torch.Tensor, t_d: float,
+                      j_max: float) -> torch.Tensor:
+    """Torch rendering of ``dynamics.stop_margin`` (B,) for states x (B, 4), controls u (B,), a_t = A_d^T."""
+    low = _cubic_min_torch(x[:, 1], x[:, 2], x[:, 3] / 2.0, u / 6.0, t_d)
+    x1 = x @ a_t + u[:, None] * b_d
+    ub = (j_max - x1[:, 3]) / t_d
+    low = torch.minimum(low, _cubic_min_torch(x1[:, 1], x1[:, 2], x1[:, 3] / 2.0, ub / 6.0, t_d))
+    x2 = x1 @ a_t + ub[:, None] * b_d
+    end = torch.where(x2[:, 2] < 0, x2[:, 1] - x2[:, 2] * x2[:, 2] / (2.0 * j_max), x2[:, 1])
+    return torch.minimum(low, end)
+
+
+def settle_control_torch(x: torch.Tensor, a_t: torch.Tensor, b_d: torch.Tensor, t_d: float, j_max: float,
+                         u_lo: torch.Tensor, u_hi: torch.Tensor) -> torch.Tensor:
+    """Torch rendering of ``dynamics.settle_control`` (B,): the same bisection, elementwise. Used on
+    the first stage, whose state is the input x0 (no gradient through the bound)."""
+    ok_hi = stop_margin_torch(x, u_hi, a_t, b_d, t_d, j_max) >= 0
+    ok_lo = stop_margin_torch(x, u_lo, a_t, b_d, t_d, j_max) >= 0
+    lo, hi = u_lo, u_hi
+    for _ in range(STOP_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        ok = stop_margin_torch(x, mid, a_t, b_d, t_d, j_max) >= 0
+        hi = torch.where(ok, mid, hi)
+        lo = torch.where(ok, lo, mid)
+    return torch.where(~ok_hi, u_hi, torch.where(ok_lo, u_lo, hi))
 
 
 class _Base(nn.Module):
@@ -115,8 +162,11 @@ class PlanNetX(_Base):
         """Latent z (B, N, n_z) or None (PlanNetX has no encoder)."""
         return None
 
-    def forward(self, x0: torch.Tensor, P: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Roll-out: X (B, N+1, 4), U (B, N)."""
+    def forward(self, x0: torch.Tensor, P: torch.Tensor,
+                u0_min: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Roll-out: X (B, N+1, 4), U (B, N). ``u0_min`` (B,) [m/s^4]: the first stage's stop bound
+        (``dynamics.settle_control``), when the caller computes it (the exported ONNX graph takes it
+        as an input: a bisection, data-dependent, costs milliseconds unrolled in a graph); None: here."""
         z = self.encode(x0, P)
         a_t, b_d = self.dyn(x0.dtype)
         x = x0
@@ -130,18 +180,35 @@ class PlanNetX(_Base):
             u = self.policy(f)[:, 0] * self.u_scale
             free = x @ a_t
             if self.project:
-                u = self.project_control(u, free, b_d)
+                u = self.project_control(u, free, b_d, first=k == 0, x=x, u0_min=u0_min if k == 0 else None)
             x = free + u[:, None] * b_d
             xs.append(x)
             us.append(u)
         return torch.stack(xs, dim=1), torch.stack(us, dim=1)
 
-    def project_control(self, u: torch.Tensor, free: torch.Tensor, b_d: torch.Tensor) -> torch.Tensor:
+    def project_control(self, u: torch.Tensor, free: torch.Tensor, b_d: torch.Tensor,
+                        first: bool = False, x: torch.Tensor | None = None,
+                        u0_min: torch.Tensor | None = None) -> torch.Tensor:
         """Torch rendering of ``dynamics.project_control``: u (B,) given the free response
-        free = A_d x (B, 4); no reversal first, then the clamps in the order a, j (the last one wins)."""
+        free = A_d x (B, 4); no reversal first (at the ``first`` stage, from the state x (B, 4): the
+        ego can still stop without reversing; ``u0_min`` (B,): that bound computed by the caller,
+        see :meth:`forward`), then the clamps in the order a, j (the last one wins)."""
         lo, hi = self.box
-        stop = -free[:, 1] / b_d[1]
-        u = torch.where((free[:, 1] >= 0) & (u < stop), stop, u)
+        if first:
+            bound = u0_min
+            if bound is None:
+                if x is None:
+                    raise ValueError("project_control: the first stage needs its state x")
+                a_t = self.dyn(free.dtype)[0]
+                with torch.no_grad():  # a bisection, only where some u leaves no stop (the bound is monotone)
+                    if bool((stop_margin_torch(x, u, a_t, b_d, self.t_d, float(hi[1])) < 0).any()):
+                        u_lo, u_hi = (float(lo[1]) - free[:, 3]) / b_d[3], (float(hi[1]) - free[:, 3]) / b_d[3]
+                        bound = settle_control_torch(x, a_t, b_d, self.t_d, float(hi[1]), u_lo, u_hi)
+            if bound is not None:
+                u = torch.maximum(u, bound)
+        else:
+            stop = -free[:, 1] / b_d[1]
+            u = torch.where((free[:, 1] >= 0) & (u < stop), stop, u)
         for r in (2, 3):
             u = torch.clamp(u, (lo[r - 2] - free[:, r]) / b_d[r], (hi[r - 2] - free[:, r]) / b_d[r])
         return u

@@ -4,6 +4,10 @@ Two graphs (``what``):
   rollout  inputs x0 (B, 4) [s, v, a, j] and P (B, N+1, 6) (``dataset.problem_params``); outputs
            X (B, N+1, 4) and U (B, N): the whole N-stage roll-out (policy, look-ahead features,
            optional box projection and the exact dynamics, unrolled), as the torch model computes it.
+           With the box projection also u0_min (B,) [m/s^4]: the first control's lower bound that
+           keeps the ego able to stop without reversing (``dynamics.first_stage_floor``; -1e9: none).
+           It is an input because it is a bisection: unrolled in the graph it cost ~5 ms per plan in
+           onnxruntime, in C (``fast.FirstStageFloor``) ~1 us.
   policy   input f (B, F): the normalised stage features of ``normalize.STAGE_FEATURES`` followed by
            the look-ahead pairs (see ``models.PlanNetX``); output y (B, 1), the control u = y * u_scale
            [m/s^4]; for integrators that roll the policy out themselves.
@@ -55,8 +59,9 @@ class _Rollout(nn.Module):
         super().__init__()
         self.model = model
 
-    def forward(self, x0: torch.Tensor, P: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.model(x0, P)
+    def forward(self, x0: torch.Tensor, P: torch.Tensor,
+                u0_min: Optional[torch.Tensor] = None) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.model(x0, P, u0_min)
 
 
 def policy_features(model: PlanNetX) -> list[str]:
@@ -104,6 +109,10 @@ def export_onnx(checkpoint: str | Path, out: str | Path, what: str = "rollout", 
         args: tuple = (torch.zeros(1, 4, dtype=tdt), torch.zeros(1, n + 1, 6, dtype=tdt))
         names_in, names_out = ["x0", "P"], ["X", "U"]
         axes = {"x0": {0: "batch"}, "P": {0: "batch"}, "X": {0: "batch"}, "U": {0: "batch"}}
+        if model.project:  # the first stage's stop bound, computed by the caller (see the module docstring)
+            args += (torch.zeros(1, dtype=tdt),)
+            names_in.append("u0_min")
+            axes["u0_min"] = {0: "batch"}
     else:
         module = model.policy.net if isinstance(model.policy, CastPolicy) else model.policy
         tdt = torch.float32 if dtype == "mixed" else tdt
@@ -203,10 +212,26 @@ def compare_with_torch(checkpoint: str | Path, path: str | Path, n: int = 64, se
         return {"y": float(np.abs(sess.run(None, {"f": f})[0] - y).max())}
     x0, P = sample_inputs(OcpConfig.from_dict(meta["ocp_config"]), n, rng)
     x0, P = x0.astype(np_dt), P.astype(np_dt)
-    X, U = sess.run(None, {"x0": x0, "P": P})
+    X, U = sess.run(None, rollout_feed(sess, OcpConfig.from_dict(meta["ocp_config"]), x0, P))
     with torch.no_grad():
         Xt, Ut = model(torch.as_tensor(x0), torch.as_tensor(P))
     return {"X": float(np.abs(X - Xt.numpy()).max()), "U": float(np.abs(U - Ut.numpy()).max())}
+
+
+def rollout_feed(sess: Any, cfg: OcpConfig, x0: Any, P: Any, floor: Any = None) -> dict[str, Any]:
+    """The inputs of a roll-out graph's session for x0 (B, 4) and P (B, N+1, 6): with u0_min (the
+    first stage's stop bound, ``floor``: a ``fast.FirstStageFloor`` for cfg, made if not given)
+    where the graph takes it."""
+    import numpy as np
+
+    feed = {"x0": x0, "P": P}
+    if "u0_min" in {i.name for i in sess.get_inputs()}:
+        if floor is None:
+            from .fast import FirstStageFloor
+
+            floor = FirstStageFloor(cfg.t_d, cfg.a_min, cfg.a_max, cfg.j_min, cfg.j_max)
+        feed["u0_min"] = np.array([floor(x) for x in np.asarray(x0, dtype=np.float64)], dtype=np.asarray(x0).dtype)
+    return feed
 
 
 def sample_inputs(cfg: OcpConfig, n: int, rng) -> tuple[Any, Any]:

@@ -11,6 +11,7 @@
 #include <string.h>
 #define HMAX 1024
 #define CH 64
+#define STOP_BISECTIONS 40  /* = dynamics.STOP_BISECTIONS (a test compares the renderings) */
 typedef float v8 __attribute__((vector_size(32)));                 /* GCC/Clang vector extension */
 typedef float v8u __attribute__((vector_size(32), aligned(4), may_alias));  /* unaligned view of floats */
 #if defined(__AVX512F__) && defined(__AVX512VL__)
@@ -72,6 +73,60 @@ static void hidden_layer(int H, const float *Wt, const float *b, const float *h,
         g[i] = acc > 0.f ? acc : 0.f;
     }
 }
+/* dynamics.cubic_min: min over [0, te] of c0 + c1 t + c2 t^2 + c3 t^3 (ends and stationary points) */
+static double cubic_min(double c0, double c1, double c2, double c3, double te) {
+    double ts[4] = {te, 0.0, 0.0, 0.0};
+    int nt = 1;
+    if (c3 != 0.0) {
+        const double disc = 4.0 * c2 * c2 - 12.0 * c3 * c1;
+        if (disc >= 0.0) {
+            const double r = sqrt(disc);
+            ts[nt++] = (-2.0 * c2 + r) / (6.0 * c3);
+            ts[nt++] = (-2.0 * c2 - r) / (6.0 * c3);
+        }
+    } else if (c2 != 0.0) {
+        ts[nt++] = -c1 / (2.0 * c2);
+    }
+    double low = c0;
+    for (int i = 0; i < nt; ++i) {
+        const double t = ts[i] < 0.0 ? 0.0 : (ts[i] > te ? te : ts[i]);
+        const double v = c0 + t * (c1 + t * (c2 + t * c3));
+        if (v < low) low = v;
+    }
+    return low;
+}
+/* dynamics.stop_margin: the lowest speed of the step of snap u from x, then of the best stop (one step
+   to the jerk jm, then jm until a = 0) */
+static double stop_margin(const double *x, double u, const double *A, const double *B, double td, double jm) {
+    double low = cubic_min(x[1], x[2], x[3] / 2.0, u / 6.0, td);
+    double x1[4], x2[4];
+    for (int r = 0; r < 4; ++r)
+        x1[r] = A[4 * r] * x[0] + A[4 * r + 1] * x[1] + A[4 * r + 2] * x[2] + A[4 * r + 3] * x[3] + B[r] * u;
+    const double ub = (jm - x1[3]) / td;
+    const double l2 = cubic_min(x1[1], x1[2], x1[3] / 2.0, ub / 6.0, td);
+    if (l2 < low) low = l2;
+    for (int r = 0; r < 4; ++r)
+        x2[r] = A[4 * r] * x1[0] + A[4 * r + 1] * x1[1] + A[4 * r + 2] * x1[2] + A[4 * r + 3] * x1[3] + B[r] * ub;
+    const double end = x2[2] < 0.0 ? x2[1] - x2[2] * x2[2] / (2.0 * jm) : x2[1];
+    return end < low ? end : low;
+}
+/* dynamics.settle_control: the least u in [lo, hi] with stop_margin >= 0 (bisection) */
+static double settle_control(const double *x, const double *A, const double *B, double jm, double lo, double hi) {
+    const double td = B[3];  /* B_d's jerk row is t_d */
+    if (stop_margin(x, hi, A, B, td, jm) < 0.0) return hi;
+    if (stop_margin(x, lo, A, B, td, jm) >= 0.0) return lo;
+    for (int i = 0; i < STOP_BISECTIONS; ++i) {
+        const double mid = 0.5 * (lo + hi);
+        if (stop_margin(x, mid, A, B, td, jm) >= 0.0) hi = mid; else lo = mid;
+    }
+    return hi;
+}
+/* The first stage's stop bound for state x (dynamics.first_stage_floor): for callers of a graph that
+   takes it as an input (the ONNX roll-out). box = [a_min, j_min, a_max, j_max]. */
+double plx_first_floor(const double *x, const double *A, const double *B, const double *box) {
+    const double fj = A[12] * x[0] + A[13] * x[1] + A[14] * x[2] + A[15] * x[3];
+    return settle_control(x, A, B, box[3], (box[1] - fj) / B[3], (box[3] - fj) / B[3]);
+}
 void plx_rollout(int n, int H, int nh, const float *pre, const float *wx, const float *hw, const float *hb,
                  const float *wo, double bo, double u_scale, const double *A, const double *B, double sc,
                  double dmin, double dmax, const double *box, double *X, double *U) {
@@ -97,9 +152,16 @@ void plx_rollout(int n, int H, int nh, const float *pre, const float *wx, const 
         double y[4];
         for (int r = 0; r < 4; ++r)
             y[r] = A[4 * r] * x[0] + A[4 * r + 1] * x[1] + A[4 * r + 2] * x[2] + A[4 * r + 3] * x[3];
-        if (box) {  /* dynamics.project_control: no reversal, then next a, j into [lo, hi] = box[0..1],
-                       box[2..3]; j last */
-            if (y[1] >= 0.0 && u < -y[1] / B[1]) u = -y[1] / B[1];
+        if (box) {  /* dynamics.project_control: no reversal (the first stage: dynamics.settle_control with
+                       j_max = box[3]), then next a, j into [lo, hi] = box[0..1], box[2..3]; j last */
+            if (k == 0) {  /* the bisection only where u itself leaves no stop (the bound is monotone) */
+                if (stop_margin(x, u, A, B, B[3], box[3]) < 0.0) {
+                    const double us = settle_control(x, A, B, box[3], (box[1] - y[3]) / B[3], (box[3] - y[3]) / B[3]);
+                    if (u < us) u = us;
+                }
+            } else if (y[1] >= 0.0 && u < -y[1] / B[1]) {
+                u = -y[1] / B[1];
+            }
             for (int r = 2; r < 4; ++r) {
                 const double low = (box[r - 2] - y[r]) / B[r], high = (box[r] - y[r]) / B[r];
                 u = u < low ? low : (u > high ? high : u);

@@ -118,7 +118,7 @@ class TorchCompressedPlanner(_ArtefactPlanner):
             u = m.policy(f)[:, 0] * m.u_scale
             if m.project:
                 a_t, b_d = m.dyn(x.dtype)
-                u = m.project_control(u, x @ a_t, b_d)
+                u = m.project_control(u, x @ a_t, b_d, first=True, x=x)
             return float(u[0])
 
         return self._run(run)
@@ -128,6 +128,7 @@ class OnnxPlanner(_ArtefactPlanner):
     """``plannetx_onnx``: the exported roll-out graph in an onnxruntime session (one intra-op thread)."""
 
     def __init__(self, cfg: OcpConfig, checkpoint: Optional[str | Path] = None, threads: int = 1) -> None:
+        from ..learning.fast import FirstStageFloor
         from ..learning.onnx_export import check_onnx_config, ort_session
 
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
@@ -142,10 +143,17 @@ class OnnxPlanner(_ArtefactPlanner):
         session = ort_session(path, threads)
         super().__init__(cfg, "plannetx_onnx", path, session, meta, engine="onnxruntime")
         self._dtype = np.float32 if meta["dtype"] == "float32" else np.float64
+        # the first stage's stop bound, an input of graphs with the box projection (onnx_export)
+        inputs = {i.name for i in session.get_inputs()}
+        self._floor = (FirstStageFloor(cfg.t_d, cfg.a_min, cfg.a_max, cfg.j_min, cfg.j_max) if "u0_min" in inputs
+                       else None)
 
     def predict(self, x0: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Raw prediction X (N+1, 4), U (N,) float64 for x0 (4,) and P (N+1, 6) (may be non-finite)."""
-        X, U = self.model.run(None, {"x0": np.asarray(x0, self._dtype)[None], "P": np.asarray(P, self._dtype)[None]})
+        feed = {"x0": np.asarray(x0, self._dtype)[None], "P": np.asarray(P, self._dtype)[None]}
+        if self._floor is not None:
+            feed["u0_min"] = np.array([self._floor(x0)], dtype=self._dtype)
+        X, U = self.model.run(None, feed)
         X = np.array(X[0], dtype=np.float64)
         U = np.array(U[0], dtype=np.float64)
         X[0] = x0
