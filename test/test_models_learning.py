@@ -220,6 +220,31 @@ def test_first_stage_projection_keeps_a_stop_without_reversal_possible(rng):
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-8)
 
 
+@pytest.mark.parametrize("x0", [[0.0, 3.0, -2.0, 0.0], [0.0, 1.5, -2.0, -1.0], [0.0, 0.3, -0.5, 2.0]])  # can stop
+def test_receding_first_controls_come_to_rest_without_reversing(x0):
+    """A policy that always brakes as hard as it can, applied in receding horizon through the first
+    stage's projection, brakes down to a crawl and never reverses within a step (dense sampling of
+    v(t)); the later stages' rule alone (first=False) reverses from the same start."""
+    from plannetx_ros.core.dynamics import box_limits, project_control
+
+    c = CFG
+    lo, hi = box_limits(c.a_min, c.a_max, c.j_min, c.j_max)
+    t = np.linspace(0.0, c.t_d, 801)[1:]
+
+    def drive(first: bool) -> float:
+        x, low = np.array(x0), np.inf
+        for _ in range(60):
+            u = project_control(-500.0, x, c.t_d, lo, hi, first=first)
+            low = min(low, float(np.min(x[1] + x[2] * t + x[3] * t ** 2 / 2 + u * t ** 3 / 6)))
+            x = rollout(x, [u], c.t_d)[1]
+        return low, x
+
+    low, x = drive(True)
+    assert low >= -1e-9
+    assert 0.0 <= x[1] < 0.1  # braked down to a crawl, on the edge of the states that can still stop
+    assert drive(False)[0] < -1e-3
+
+
 def test_projected_rollouts_stay_at_rest_when_the_network_pushes_backwards(tiny):
     """A network that asks for negative snap at rest: every rendering (torch, numpy, C) keeps the plan
     at rest (the no-reversal rule of dynamics.project_control), as the MPC's plan at rest does."""

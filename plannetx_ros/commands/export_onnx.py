@@ -15,7 +15,8 @@ def register(p: argparse.ArgumentParser) -> None:
     p.add_argument("checkpoint", help="PlanNetX checkpoint (.pt), e.g. plannetx_ros/models/plannetx.pt")
     p.add_argument("out", help="output ONNX file (.onnx)")
     p.add_argument("--what", choices=("rollout", "policy"), default="rollout",
-                   help="rollout: (x0, P) -> (X, U), the whole plan; policy: normalised stage features -> control")
+                   help="rollout: (x0, P[, u0_min]) -> (X, U), the whole plan (u0_min: the first control's stop bound, "
+                   "an input where the model projects its controls); policy: normalised stage features -> control")
     p.add_argument("--dtype", choices=("float64", "mixed", "float32"), default="float64",
                    help="float64 (default: equal to torch to ~1e-11); mixed: float64 states, float32 policy; float32")
     p.add_argument("--ocp", default=None, help="OcpConfig YAML the checkpoint must match (default: its own)")

@@ -53,7 +53,7 @@ _JSON_KEYS = ("model_args", "normalizer", "ocp_config", "features")
 
 
 class _Rollout(nn.Module):
-    """(x0, P) -> (X, U) of a PlanNetX (the exported roll-out graph)."""
+    """(x0, P[, u0_min]) -> (X, U) of a PlanNetX (the exported roll-out graph)."""
 
     def __init__(self, model: PlanNetX) -> None:
         super().__init__()
