@@ -229,4 +229,119 @@ rounds:
       sampling: loss
       sampling_mix: 0.3
       drop_box_breaking: true
+  - name: round8      # round 7's model on its own states, the same kinds and counts
+    aggregate:
+      - {out: data/dagger/d7_pol, policy: plannetx, checkpoint: runs/plannetx_dagger7_g80/best.pt,
+         n_per_kind: 100, seed: 1400000, beta: 0, rng_seed: 14, workers: 2}
+      - {out: data/dagger/d7_hard, policy: plannetx, checkpoint: runs/plannetx_dagger7_g80/best.pt,
+         kinds: "close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low",
+         n_per_kind: 150, seed: 1500000, beta: 0, rng_seed: 15, workers: 2}
+    train:
+      init_from: runs/plannetx_dagger7_g80/best.pt
+      model: plannetx
+      train_data: data/dagger/d7_hard,data/dagger/d7_pol,data/dagger/d6_hard,data/dagger/d6_pol,data/dagger/d5_hard,data/dagger/d5_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train,data/paper/train
+      val_data: data/paper/val,data/wide/val,data/dagger/val_pol
+      test_data: data/wide/test
+      out: runs/plannetx_dagger8
+      width: 256
+      depth: 3
+      lookahead: [1, 2, 3, 4, 6, 8, 10, 13, 16, 20, 25, 30]
+      project: true
+      lr: 0.00005
+      lr_final_factor: 0.06
+      batch_size: 256
+      epochs: 2
+      w_violation: 1.0
+      seed: 8
+      gamma: 0.8
+      threads: 2
+      ema: 0.999
+      sampling: loss
+      sampling_mix: 0.3
+      drop_box_breaking: true
+  - name: round9      # round 8's model, one more epoch on the same data at twice the learning rate (no new data):
+                      # the held-out check went from 0.405 to 0.379 m (BENCHMARKS.md, "Training rounds")
+    train:
+      init_from: runs/plannetx_dagger8/best.pt
+      model: plannetx
+      train_data: data/dagger/d7_hard,data/dagger/d7_pol,data/dagger/d6_hard,data/dagger/d6_pol,data/dagger/d5_hard,data/dagger/d5_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train,data/paper/train
+      val_data: data/paper/val,data/wide/val,data/dagger/val_pol
+      test_data: data/wide/test
+      out: runs/plannetx_dagger9
+      width: 256
+      depth: 3
+      lookahead: [1, 2, 3, 4, 6, 8, 10, 13, 16, 20, 25, 30]
+      project: true
+      lr: 0.0001
+      lr_final_factor: 0.06
+      batch_size: 256
+      epochs: 1
+      w_violation: 1.0
+      seed: 9
+      gamma: 0.8
+      threads: 1
+      ema: 0.999
+      sampling: loss
+      sampling_mix: 0.3
+      drop_box_breaking: true
+  - name: round10     # round 9's model on its own states; speed_limit_down joins the kinds farthest from the MPC
+    aggregate:
+      - {out: data/dagger/d9_pol, policy: plannetx, checkpoint: runs/plannetx_dagger9/best.pt,
+         n_per_kind: 100, seed: 1600000, beta: 0, rng_seed: 16, workers: 2}
+      - {out: data/dagger/d9_hard, policy: plannetx, checkpoint: runs/plannetx_dagger9/best.pt,
+         kinds: "close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low,speed_limit_down",
+         n_per_kind: 150, seed: 1700000, beta: 0, rng_seed: 17, workers: 2}
+    train:
+      init_from: runs/plannetx_dagger9/best.pt
+      model: plannetx
+      train_data: data/dagger/d9_hard,data/dagger/d9_pol,data/dagger/d7_hard,data/dagger/d7_pol,data/dagger/d6_hard,data/dagger/d6_pol,data/dagger/d5_hard,data/dagger/d5_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train,data/paper/train
+      val_data: data/paper/val,data/wide/val,data/dagger/val_pol
+      test_data: data/wide/test
+      out: runs/plannetx_dagger10
+      width: 256
+      depth: 3
+      lookahead: [1, 2, 3, 4, 6, 8, 10, 13, 16, 20, 25, 30]
+      project: true
+      lr: 0.0001
+      lr_final_factor: 0.06
+      batch_size: 256
+      epochs: 2
+      w_violation: 1.0
+      seed: 10
+      gamma: 0.8
+      threads: 2
+      ema: 0.999
+      sampling: loss
+      sampling_mix: 0.3
+      drop_box_breaking: true
+  - name: round11     # round 10's model on its own states, the same kinds and counts
+    aggregate:
+      - {out: data/dagger/d10_pol, policy: plannetx, checkpoint: runs/plannetx_dagger10/best.pt,
+         n_per_kind: 100, seed: 1800000, beta: 0, rng_seed: 18, workers: 2}
+      - {out: data/dagger/d10_hard, policy: plannetx, checkpoint: runs/plannetx_dagger10/best.pt,
+         kinds: "close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low,speed_limit_down",
+         n_per_kind: 150, seed: 1900000, beta: 0, rng_seed: 19, workers: 2}
+    train:
+      init_from: runs/plannetx_dagger10/best.pt
+      model: plannetx
+      train_data: data/dagger/d10_hard,data/dagger/d10_pol,data/dagger/d9_hard,data/dagger/d9_pol,data/dagger/d7_hard,data/dagger/d7_pol,data/dagger/d6_hard,data/dagger/d6_pol,data/dagger/d5_hard,data/dagger/d5_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train,data/paper/train
+      val_data: data/paper/val,data/wide/val,data/dagger/val_pol
+      test_data: data/wide/test
+      out: runs/plannetx_dagger11
+      width: 256
+      depth: 3
+      lookahead: [1, 2, 3, 4, 6, 8, 10, 13, 16, 20, 25, 30]
+      project: true
+      lr: 0.0001
+      lr_final_factor: 0.06
+      batch_size: 256
+      epochs: 2
+      w_violation: 1.0
+      seed: 11
+      gamma: 0.8
+      threads: 2
+      ema: 0.999
+      sampling: loss
+      sampling_mix: 0.3
+      drop_box_breaking: true
 export: plannetx_ros/models/plannetx.pt
