@@ -9,13 +9,13 @@
 #      selection on the states the parent visits (val_pol), the widened and the paper's distribution
 #      (3 epochs).
 # Stage 3, a DAgger round of the pruned model itself, is configs/compress/plannetx_pruned_ft.yaml (its
-# header has the whole sequence of commands). The parent is the shipped plannetx.pt (round 7 of
+# header has the whole sequence of commands). The parent is the shipped plannetx.pt (round 11 of
 # configs/train/plannetx.yaml; its sha256 is in the artefact's metadata). Data (data/dagger, data/wide,
 # data/paper: the recipe configs/train/plannetx.yaml) and:
 #   plannetx-ros dataset --out data/compress --train 20000 --val 5000 --test 5000 --overspeed
 #   plannetx-ros dataset --out data/compress_ft --splits train --train 100000 --seed 7 --overspeed
 #   plannetx-ros compress configs/compress/plannetx_pruned.yaml plannetx_ros/models/plannetx.pt \
-#       runs/compress/plannetx_pruned_r7.pt
+#       runs/compress/plannetx_pruned_r11.pt
 method: l1_structured
 prune:
   - train_data: data/compress_ft/train
@@ -30,8 +30,8 @@ prune:
     gamma: 0.8
     seed: 0
     threads: 2
-    work_dir: runs/compress/plannetx_pruned_r7_stage1
-  - train_data: data/dagger/d6_hard,data/dagger/d6_pol,data/dagger/d5_hard,data/dagger/d5_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train
+    work_dir: runs/compress/plannetx_pruned_r11_stage1
+  - train_data: data/dagger/d10_hard,data/dagger/d10_pol,data/dagger/d9_hard,data/dagger/d9_pol,data/dagger/d7_hard,data/dagger/d7_pol,data/dagger/d6_hard,data/dagger/d6_pol,data/dagger/d5_hard,data/dagger/d5_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train
     val_data: data/dagger/val_pol,data/wide/val,data/paper/val
     max_val: 8000
     target_removed: 0.9
@@ -48,4 +48,4 @@ prune:
     w_violation: 1.0
     seed: 1
     threads: 2
-    work_dir: runs/compress/plannetx_pruned_r7_stage2
+    work_dir: runs/compress/plannetx_pruned_r11_stage2

@@ -7,24 +7,24 @@
 # original model's parameters (kept in the pruned checkpoint's compression record), so this run
 # removes nothing more and only fine-tunes. Reproduce the shipped artefact (after the two stages):
 #   plannetx-ros compress configs/compress/plannetx_pruned.yaml plannetx_ros/models/plannetx.pt \
-#       runs/compress/plannetx_pruned_r7.pt
-#   plannetx-ros aggregate --out data/dagger/dpr7_pol --policy plannetx --checkpoint runs/compress/plannetx_pruned_r7.pt \
-#       --n-per-kind 100 --seed 1400000 --beta 0 --rng-seed 14 --workers 2
-#   plannetx-ros aggregate --out data/dagger/dpr7_hard --policy plannetx --checkpoint runs/compress/plannetx_pruned_r7.pt \
-#       --kinds close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low \
-#       --n-per-kind 150 --seed 1500000 --beta 0 --rng-seed 15 --workers 2
-#   plannetx-ros compress configs/compress/plannetx_pruned_ft.yaml runs/compress/plannetx_pruned_r7.pt \
+#       runs/compress/plannetx_pruned_r11.pt
+#   plannetx-ros aggregate --out data/dagger/dpr11_pol --policy plannetx --checkpoint runs/compress/plannetx_pruned_r11.pt \
+#       --n-per-kind 100 --seed 2000000 --beta 0 --rng-seed 20 --workers 2
+#   plannetx-ros aggregate --out data/dagger/dpr11_hard --policy plannetx --checkpoint runs/compress/plannetx_pruned_r11.pt \
+#       --kinds close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low,speed_limit_down \
+#       --n-per-kind 150 --seed 2100000 --beta 0 --rng-seed 21 --workers 2
+#   plannetx-ros compress configs/compress/plannetx_pruned_ft.yaml runs/compress/plannetx_pruned_r11.pt \
 #       plannetx_ros/models/plannetx_pruned.pt --overwrite
 method: l1_structured
 prune:
-  train_data: data/dagger/dpr7_hard,data/dagger/dpr7_pol,data/dagger/dpr7_hard,data/dagger/dpr7_pol,data/dagger/d6_hard,data/dagger/d6_pol,data/dagger/d5_hard,data/dagger/d5_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train
+  train_data: data/dagger/dpr11_hard,data/dagger/dpr11_pol,data/dagger/dpr11_hard,data/dagger/dpr11_pol,data/dagger/d10_hard,data/dagger/d10_pol,data/dagger/d9_hard,data/dagger/d9_pol,data/dagger/d7_hard,data/dagger/d7_pol,data/dagger/d6_hard,data/dagger/d6_pol,data/dagger/d5_hard,data/dagger/d5_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train
   val_data: data/dagger/val_pol,data/wide/val,data/paper/val
   max_val: 8000
   target_removed: 0.9
   steps: 1
   epochs_per_step: 0
-  final_epochs: 3
-  lr: 5.0e-5
+  final_epochs: 2
+  lr: 1.0e-4
   lr_final_factor: 0.06
   batch_size: 256
   gamma: 0.8
@@ -34,4 +34,4 @@ prune:
   w_violation: 1.0
   seed: 2
   threads: 2
-  work_dir: runs/compress/plannetx_pruned_ft_steps_r7
+  work_dir: runs/compress/plannetx_pruned_ft_steps_r11
