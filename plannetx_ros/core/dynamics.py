@@ -141,7 +141,7 @@ def project_control(u: float, x: np.ndarray, t_d: float, lo: np.ndarray, hi: np.
     free = a_d @ np.asarray(x, dtype=np.float64)
     if first:
         if stop_margin(x, u, t_d, float(hi[1])) < 0.0:  # else u is above the (monotone) bound already
-            u = max(u, settle_control(x, t_d, float(hi[1]), (lo[1] - free[3]) / b_d[3], (hi[1] - free[3]) / b_d[3]))
+            u = max(u, first_stage_floor(x, t_d, lo, hi))
     elif free[1] >= 0.0 and u < -free[1] / b_d[1]:
         u = -free[1] / b_d[1]
     for r in (2, 3):

@@ -19,7 +19,7 @@ from typing import Any, Optional
 import numpy as np
 import torch
 
-from ..dynamics import discrete_matrices, project_control, settle_control, stop_margin
+from ..dynamics import discrete_matrices, first_stage_floor, project_control, stop_margin
 from .models import BC, PlanNetX, PlanNetXEnc
 from .normalize import D_CHANGE_MAX, D_CHANGE_MIN
 from .prune import linear_layers, prune_hidden
@@ -138,8 +138,6 @@ class FirstStageFloor:
     def __call__(self, x0: np.ndarray) -> float:
         """The bound [m/s^4] for state x0 (4,)."""
         if self._lib is None:
-            from ..dynamics import first_stage_floor
-
             return first_stage_floor(x0, self.t_d, self._lo, self._hi)
         self._x[:] = x0
         return float(self._lib.plx_first_floor(self._x.ctypes.data, self._a.ctypes.data, self._b.ctypes.data,
@@ -329,7 +327,7 @@ class FastPlanNetX:
             if box is not None:  # dynamics.project_control, with the free response already computed
                 if k == 0:
                     if stop_margin(x0, u, self.t_d, float(box[3])) < 0.0:
-                        u = max(u, settle_control(x0, self.t_d, float(box[3]), (box[1] - j) / b3, (box[3] - j) / b3))
+                        u = max(u, first_stage_floor(x0, self.t_d, box[:2], box[2:]))
                 elif v >= 0.0 and u < -v / b1:
                     u = -v / b1
                 for low, high in (((box[0] - a) / b2, (box[2] - a) / b2), ((box[1] - j) / b3, (box[3] - j) / b3)):
