@@ -1,20 +1,21 @@
-# The first two stages of the shipped plannetx_pruned: l1-structured pruning of the shipped PlanNetX to
+# The first two stages of the shipped plannetx_pruned: l1-structured pruning of round 11 of PlanNetX to
 # 90 % of its policy parameters removed (core/learning/structured_prune.py), run by one command, each
 # step's fine-tuning core/learning/train.py's loop in a resumable run folder under work_dir:
 #   1. 4 pruning steps (widths 188, 138, 101, 74) on sampled data of the paper's distribution, with
 #      fine-tuning between them (8 epochs in all);
-#   2. fine-tuning of the width-74 model on all the data the parent was trained on (the last round of
+#   2. fine-tuning of the width-74 model on all the data the parent was trained on (round 11 of
 #      configs/train/plannetx.yaml: the closed-loop aggregations, the widened and the paper's data),
 #      with the parent's loss (gamma, row term), loss-proportional sampling and a weight average, model
 #      selection on the states the parent visits (val_pol), the widened and the paper's distribution
 #      (3 epochs).
 # Stage 3, a DAgger round of the pruned model itself, is configs/compress/plannetx_pruned_ft.yaml (its
-# header has the whole sequence of commands). The parent is the shipped plannetx.pt (round 11 of
-# configs/train/plannetx.yaml; its sha256 is in the artefact's metadata). Data (data/dagger, data/wide,
+# header has the whole sequence of commands). The parent is round 11 of configs/train/plannetx.yaml
+# (runs/plannetx_dagger11/best.pt, a run of that recipe; the shipped plannetx.pt is a later round; the
+# parent's sha256 is in the artefact's metadata). Data (data/dagger, data/wide,
 # data/paper: the recipe configs/train/plannetx.yaml) and:
 #   plannetx-ros dataset --out data/compress --train 20000 --val 5000 --test 5000 --overspeed
 #   plannetx-ros dataset --out data/compress_ft --splits train --train 100000 --seed 7 --overspeed
-#   plannetx-ros compress configs/compress/plannetx_pruned.yaml plannetx_ros/models/plannetx.pt \
+#   plannetx-ros compress configs/compress/plannetx_pruned.yaml runs/plannetx_dagger11/best.pt \
 #       runs/compress/plannetx_pruned_r11.pt
 method: l1_structured
 prune:

@@ -1,12 +1,12 @@
 # Stage 3 of the shipped plannetx_pruned: fine-tuning of the pruned PlanNetX (the output of
 # configs/compress/plannetx_pruned.yaml) on its own closed-loop states (a DAgger round of the pruned
 # model: it drives the scenario kinds, the MPC labels every visited problem; twice) and all the data its
-# parent was trained on (the last round of configs/train/plannetx.yaml), with the parent's loss (gamma,
+# parent was trained on (round 11 of configs/train/plannetx.yaml), with the parent's loss (gamma,
 # row term), loss-proportional sampling and a weight average; model selection on the states the
 # parent visits (val_pol), the widened and the paper's distribution. The target is relative to the
 # original model's parameters (kept in the pruned checkpoint's compression record), so this run
 # removes nothing more and only fine-tunes. Reproduce the shipped artefact (after the two stages):
-#   plannetx-ros compress configs/compress/plannetx_pruned.yaml plannetx_ros/models/plannetx.pt \
+#   plannetx-ros compress configs/compress/plannetx_pruned.yaml runs/plannetx_dagger11/best.pt \
 #       runs/compress/plannetx_pruned_r11.pt
 #   plannetx-ros aggregate --out data/dagger/dpr11_pol --policy plannetx --checkpoint runs/compress/plannetx_pruned_r11.pt \
 #       --n-per-kind 100 --seed 2000000 --beta 0 --rng-seed 20 --workers 2
