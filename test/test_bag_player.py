@@ -115,3 +115,51 @@ def test_player_takes_history_and_depth_from_the_interface_qos_when_the_bag_has_
     assert (qos.history, qos.depth, qos.reliability) == (HistoryPolicy.KEEP_LAST, interface_qos().depth,
                                                          ReliabilityPolicy.RELIABLE)
     assert got == [0.0, 1.0, 2.0]
+
+
+def test_player_waits_until_a_live_logger_sees_the_played_topics_and_the_planner(ros_ctx, tmp_path):
+    # A stand-in for the logger's latched status and a plan publisher (the planner's role): the player
+    # starts only once the logger reports a matched publisher on the played topic and on planner/plan.
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from msg_adapters.topics import LOGGER_STATUS_TOPIC, PLAN_TOPIC, logger_status_qos
+
+    bag = _bag(tmp_path / "b", n=3)
+    node = BagPlayerNode(context=ros_ctx, parameter_overrides=[
+        Parameter("bag", value=str(bag)), Parameter("topics", value=[EGO_STATE_TOPIC]),
+        Parameter("wait_for_subscribers", value=1), Parameter("wait_for_plans", value=False)])
+    other = Node("stand_in", context=ros_ctx)
+    other.create_subscription(JointTrajectory, EGO_STATE_TOPIC, lambda m: None, _best_effort())
+    other.create_publisher(JointTrajectory, PLAN_TOPIC, interface_qos())
+    status = other.create_publisher(DiagnosticArray, LOGGER_STATUS_TOPIC, logger_status_qos())
+    ex = SingleThreadedExecutor(context=ros_ctx)
+    ex.add_node(node)
+    ex.add_node(other)
+
+    def report(connected):
+        status.publish(ma.diagnostic_msg(ma.LOGGER_STATUS_NAME, 0, 0, "", {
+            f"count:{EGO_STATE_TOPIC}": 0, f"count:{PLAN_TOPIC}": 0, "connected_topics": ",".join(connected)}))
+
+    def spin_until(cond, timeout=30.0):
+        end = time.monotonic() + timeout
+        while not cond() and time.monotonic() < end:
+            node.step()
+            ex.spin_once(timeout_sec=0.01)
+        return cond()
+
+    try:
+        report([])
+        assert spin_until(lambda: node.logger_unconnected() == [EGO_STATE_TOPIC, PLAN_TOPIC])
+        node.step()
+        assert not node.started
+        report([EGO_STATE_TOPIC])
+        assert spin_until(lambda: node.logger_unconnected() == [PLAN_TOPIC])
+        node.step()
+        assert not node.started
+        report([EGO_STATE_TOPIC, PLAN_TOPIC])
+        assert spin_until(lambda: node.started)
+        assert node.logger_unconnected() == []
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        other.destroy_node()

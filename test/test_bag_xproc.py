@@ -114,7 +114,7 @@ def test_bag_player_feeds_a_live_planner_every_recorded_ego_state_gets_its_plan(
                         player.kill()
                         player.wait()
             text = log.read_text()
-            assert "playing 84 messages" in text and "without" not in text and "no plan" not in text, text
+            assert "playing 84 messages" in text and "without" not in text and "no plan" not in text, (i, text)
     finally:
         rcs = group.stop(order=STOP_ORDER)
     assert rcs == {"mcap_logger": 0, "planner": 0}, rcs

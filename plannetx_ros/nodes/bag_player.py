@@ -10,7 +10,9 @@ the scenario inputs and ``/clock``, so a live planner answers instead of the rec
 offered (``offered_qos_profiles``), else the interface QoS. ``clock_hz`` > 0 publishes the bag's
 playback time (recorded log time) on ``/clock`` at that rate (for a bag without a recorded
 ``/clock``). ``loop`` starts again at the end. Before the first message the node waits until every
-played topic has ``wait_for_subscribers`` matched subscriptions (at most ``wait_timeout_s``).
+played topic has ``wait_for_subscribers`` matched subscriptions and a live logger (``wait_for_logger``)
+reports a matched publisher on every played topic it records and, while a planner publishes, on
+``planner/plan`` (at most ``wait_timeout_s``).
 
 A live planner answers more slowly than the recorded log times may follow each other: the logger
 stamps a message when its callback runs, so after a stall of the logger a run's ego states sit in
@@ -195,6 +197,7 @@ class BagPlayerNode(Node):
         self._await: Optional[tuple[int, float]] = None  # (ego stamp, wall time published) awaiting its plan
         self.sub_plan = self.create_subscription(JointTrajectory, PLAN_TOPIC, self._on_plan, interface_qos(1000))
         self._logger_counts: Optional[dict[str, int]] = None  # the latest mcap_logger/status counts
+        self._logger_connected: set[str] = set()              # ... and its topics with a matched publisher
         self._logger_base: dict[str, int] = {}                # ... when playback started
         self.sub_logger = self.create_subscription(DiagnosticArray, LOGGER_STATUS_TOPIC, self._on_logger_status,
                                                    logger_status_qos())
@@ -219,22 +222,42 @@ class BagPlayerNode(Node):
     def _on_logger_status(self, msg: DiagnosticArray) -> None:
         try:
             values, _ = ma.msg_to_status(msg, ma.LOGGER_STATUS_NAME)
-            self._logger_counts = {k[len("count:"):]: int(v) for k, v in values.items() if k.startswith("count:")}
+            counts = {k[len("count:"):]: int(v) for k, v in values.items() if k.startswith("count:")}
+            connected = {t for t in str(values.get("connected_topics", "")).split(",") if t}
         except (ValueError, KeyError):
-            pass
+            return
+        self._logger_counts, self._logger_connected = counts, connected
 
     def _logger_live(self) -> bool:
         return self.config.wait_for_logger and self.sub_logger.get_publisher_count() > 0
+
+    def logger_unconnected(self) -> list[str]:
+        """The topics a live logger records that it has no matched publisher on yet, of those this
+        playback makes it record: the played topics and, while a planner publishes, ``planner/plan``.
+        Each node discovers the others' endpoints on its own, so seeing the planner's inputs does not
+        mean the logger already sees the planner's plan publisher: a plan published before it does is
+        not delivered to the logger (volatile). Empty without a live logger."""
+        if not self._logger_live() or self._logger_counts is None:
+            return []
+        want = list(self.pubs)
+        if self.sub_plan.get_publisher_count() > 0:
+            want.append(PLAN_TOPIC)
+        return [t for t in want if t in self._logger_counts and t not in self._logger_connected]
 
     def _ready(self) -> bool:
         n = self.config.wait_for_subscribers
         # a live logger's latched status gives the counts this playback's messages add to
         logger_known = not self._logger_live() or self._logger_counts is not None
-        if all(p.get_subscription_count() >= n for p in self.pubs.values()) and logger_known:
+        unconnected = self.logger_unconnected()
+        if all(p.get_subscription_count() >= n for p in self.pubs.values()) and logger_known and not unconnected:
             return True
         if time.monotonic() - self._waiting_since > self.config.wait_timeout_s:
-            self.get_logger().warning(f"starting after {self.config.wait_timeout_s:g} s without {n} subscriber(s) on "
-                                      "every topic")
+            lacking = [f"{n} subscriber(s) on every topic"] if n else []
+            if not logger_known:
+                lacking.append("the logger's status")
+            lacking += [f"the logger connected to {t}" for t in unconnected]
+            self.get_logger().warning(f"starting after {self.config.wait_timeout_s:g} s without "
+                                      + ", ".join(lacking or ["its subscribers"]))
             return True
         return False
 
