@@ -1,22 +1,21 @@
-# The first two stages of the shipped plannetx_pruned: l1-structured pruning of round 11 of PlanNetX to
-# 90 % of its policy parameters removed (core/learning/structured_prune.py), run by one command, each
-# step's fine-tuning core/learning/train.py's loop in a resumable run folder under work_dir:
+# The first two stages of the shipped plannetx_pruned: l1-structured pruning of the shipped PlanNetX
+# (plannetx_ros/models/plannetx.pt, round 13 of configs/train/plannetx.yaml) to 90 % of its policy
+# parameters removed (core/learning/structured_prune.py), run by one command, each step's fine-tuning
+# core/learning/train.py's loop in a resumable run folder under work_dir:
 #   1. 4 pruning steps (widths 188, 138, 101, 74) on sampled data of the paper's distribution, with
 #      fine-tuning between them (8 epochs in all);
-#   2. fine-tuning of the width-74 model on all the data the parent was trained on (round 11 of
+#   2. fine-tuning of the width-74 model on all the data the parent was trained on (round 13 of
 #      configs/train/plannetx.yaml: the closed-loop aggregations, the widened and the paper's data),
 #      with the parent's loss (gamma, row term), loss-proportional sampling and a weight average, model
 #      selection on the states the parent visits (val_pol), the widened and the paper's distribution
 #      (3 epochs).
 # Stage 3, a DAgger round of the pruned model itself, is configs/compress/plannetx_pruned_ft.yaml (its
-# header has the whole sequence of commands). The parent is round 11 of configs/train/plannetx.yaml
-# (runs/plannetx_dagger11/best.pt, a run of that recipe; the shipped plannetx.pt is a later round; the
-# parent's sha256 is in the artefact's metadata). Data (data/dagger, data/wide,
-# data/paper: the recipe configs/train/plannetx.yaml) and:
+# header has the whole sequence of commands; the parent's sha256 is in the artefact's metadata).
+# Data (data/dagger, data/wide, data/paper: the recipe configs/train/plannetx.yaml) and:
 #   plannetx-ros dataset --out data/compress --train 20000 --val 5000 --test 5000 --overspeed
 #   plannetx-ros dataset --out data/compress_ft --splits train --train 100000 --seed 7 --overspeed
-#   plannetx-ros compress configs/compress/plannetx_pruned.yaml runs/plannetx_dagger11/best.pt \
-#       runs/compress/plannetx_pruned_r11.pt
+#   plannetx-ros compress configs/compress/plannetx_pruned.yaml plannetx_ros/models/plannetx.pt \
+#       runs/compress/plannetx_pruned_r13.pt
 method: l1_structured
 prune:
   - train_data: data/compress_ft/train
@@ -31,8 +30,8 @@ prune:
     gamma: 0.8
     seed: 0
     threads: 2
-    work_dir: runs/compress/plannetx_pruned_r11_stage1
-  - train_data: data/dagger/d10_hard,data/dagger/d10_pol,data/dagger/d9_hard,data/dagger/d9_pol,data/dagger/d7_hard,data/dagger/d7_pol,data/dagger/d6_hard,data/dagger/d6_pol,data/dagger/d5_hard,data/dagger/d5_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train
+    work_dir: runs/compress/plannetx_pruned_r13_stage1
+  - train_data: data/dagger/d12_hard,data/dagger/d12_pol,data/dagger/d11_hard,data/dagger/d11_pol,data/dagger/d10_hard,data/dagger/d10_pol,data/dagger/d9_hard,data/dagger/d9_pol,data/dagger/d7_hard,data/dagger/d7_pol,data/dagger/d6_hard,data/dagger/d6_pol,data/dagger/d5_hard,data/dagger/d5_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train,data/paper/train
     val_data: data/dagger/val_pol,data/wide/val,data/paper/val
     max_val: 8000
     target_removed: 0.9
@@ -49,4 +48,4 @@ prune:
     w_violation: 1.0
     seed: 1
     threads: 2
-    work_dir: runs/compress/plannetx_pruned_r11_stage2
+    work_dir: runs/compress/plannetx_pruned_r13_stage2
