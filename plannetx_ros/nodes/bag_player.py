@@ -69,8 +69,9 @@ class BagPlayerConfig:
     all); clock_hz [Hz]: publish the playback time on /clock (0 = off); wait_for_subscribers: start
     once every played topic has this many subscriptions; wait_timeout_s [s, wall]: start anyway after
     this; wait_for_plans: publish nothing after an ego state until a live planner's plan with its stamp
-    arrived; plan_timeout_s [s, wall]: the longest such wait; wait_for_logger: at the end, wait until a
-    live logger reports every message published and every plan received; end_timeout_s [s, wall]: the
+    arrived; plan_timeout_s [s, wall]: the longest such wait; wait_for_logger: at the start, wait until
+    a live logger sees a publisher on the played topics and on planner/plan (at most wait_timeout_s);
+    at the end, until it reports every message published and every plan received; end_timeout_s [s, wall]: the
     longest wait after the last message (acknowledgements, last plan, logger); exit_on_done: exit at
     the end."""
 
@@ -168,8 +169,9 @@ class BagPlayerNode(Node):
                                              "state until the plan with its stamp arrived", **ro))
         d("plan_timeout_s", 5.0, descriptor("the longest wait for the plan of an ego state (wall s)",
                                             float_range=(0.0, 3600.0), **ro))
-        d("wait_for_logger", True, descriptor("while mcap_logger/status has a publisher, exit only once the logger "
-                                              "reports every message published and every plan received", **ro))
+        d("wait_for_logger", True, descriptor("while mcap_logger/status has a publisher, start once the logger sees "
+                                              "the played topics and planner/plan, exit only once it reports every "
+                                              "message published and every plan received", **ro))
         d("end_timeout_s", 30.0, descriptor("the longest wait after the last message for acknowledgements, the last "
                                             "plan and the logger (wall s)", float_range=(0.0, 3600.0), **ro))
         d("exit_on_done", True, descriptor("exit when the bag has been played (not with loop)", **ro))
