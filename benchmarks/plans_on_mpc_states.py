@@ -17,7 +17,7 @@ from pathlib import Path
 
 from plannetx_ros.core.config import OcpConfig
 from plannetx_ros.core.planners import make_planner
-from plannetx_ros.core.scenarios.synthetic import ALL_KINDS, make_scenario
+from plannetx_ros.core.scenarios import parse_scenario
 from plannetx_ros.core.sim.closed_loop import ClosedLoopSim
 
 
@@ -27,11 +27,7 @@ def scenario_of(name: str, cfg: OcpConfig):
         from plannetx_ros.core.scenarios.commonroad import load_commonroad
 
         return load_commonroad(Path(name), cfg)[0]
-    kind, _, seed = name.rpartition("_")
-    if kind not in ALL_KINDS or not seed.isdigit():
-        raise ValueError(f"SCENARIO: {name!r} is neither <kind>_<seed> (kinds: {', '.join(ALL_KINDS)}) "
-                         "nor a CommonRoad .xml file")
-    return make_scenario(kind, int(seed), cfg)
+    return parse_scenario(name, None, cfg)
 
 
 def main() -> int:

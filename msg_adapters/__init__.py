@@ -6,12 +6,15 @@ functions read any object with the ROS field names (rclpy messages, or the messa
 """
 from .cdr import LeadCdrDecoder, PlanCdrBuffer
 from .diagnostics import (
+                         LOGGER_CONNECTED_KEY,
+                         LOGGER_COUNT_PREFIX,
                          LOGGER_STATUS_NAME,
                          PLANNER_STATUS_NAME,
                          PLAYER_STATUS_NAME,
                          diagnostic_cdr,
                          diagnostic_msg,
                          msg_to_diagnostics,
+                         msg_to_logger_status,
                          msg_to_status,
                          status_to_cdr,
                          status_to_msg,
@@ -38,5 +41,6 @@ __all__ = [
     "plan_to_msgs", "msg_to_plan_states", "msg_to_controls", "msg_stamp_ns", "PlanCdrBuffer", "LeadCdrDecoder",
     "SPEED_LIMIT_LABEL", "speed_limit_to_msg", "msg_to_speed_limit",
     "PLANNER_STATUS_NAME", "PLAYER_STATUS_NAME", "LOGGER_STATUS_NAME", "status_to_msg", "msg_to_status",
+    "LOGGER_COUNT_PREFIX", "LOGGER_CONNECTED_KEY", "msg_to_logger_status",
     "diagnostic_msg", "diagnostic_cdr", "status_to_cdr", "msg_to_diagnostics",
 ]

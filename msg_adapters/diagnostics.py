@@ -127,3 +127,17 @@ def msg_to_status(msg: Any, name: str = PLANNER_STATUS_NAME) -> tuple[dict[str, 
             values.setdefault("status_message", message)
             return values, time_to_ns(msg.header.stamp)
     raise ValueError(f"status: no DiagnosticStatus named {name!r}")
+
+
+LOGGER_COUNT_PREFIX = "count:"           # mcap_logger/status: "count:<topic>" = messages recorded on <topic>
+LOGGER_CONNECTED_KEY = "connected_topics"  # ... comma-separated topics with a matched publisher
+
+
+def msg_to_logger_status(msg: Any) -> tuple[dict[str, int], set[str], dict[str, str]]:
+    """An ``mcap_logger/status`` message -> (messages recorded per topic, topics with a matched
+    publisher, every value). ValueError/KeyError as :func:`msg_to_status`."""
+    values, _ = msg_to_status(msg, LOGGER_STATUS_NAME)
+    n = len(LOGGER_COUNT_PREFIX)
+    counts = {k[n:]: int(v) for k, v in values.items() if k.startswith(LOGGER_COUNT_PREFIX)}
+    connected = {t for t in values.get(LOGGER_CONNECTED_KEY, "").split(",") if t}
+    return counts, connected, values

@@ -223,9 +223,7 @@ class BagPlayerNode(Node):
 
     def _on_logger_status(self, msg: DiagnosticArray) -> None:
         try:
-            values, _ = ma.msg_to_status(msg, ma.LOGGER_STATUS_NAME)
-            counts = {k[len("count:"):]: int(v) for k, v in values.items() if k.startswith("count:")}
-            connected = {t for t in str(values.get("connected_topics", "")).split(",") if t}
+            counts, connected, _ = ma.msg_to_logger_status(msg)
         except (ValueError, KeyError):
             return
         self._logger_counts, self._logger_connected = counts, connected

@@ -265,9 +265,9 @@ class McapLoggerNode(Node):
         self._status_total = total
         values = {"output": str(self.path), "received": total, "bytes": self.bytes,
                   "topics": len(self.config.topics), "connected": len(self._connected),
-                  "connected_topics": ",".join(self._connected), "files": len(self._writer.files),
+                  ma.LOGGER_CONNECTED_KEY: ",".join(self._connected), "files": len(self._writer.files),
                   "flushed": self.flushed}
-        values.update({f"count:{k}": v for k, v in self.counts.items()})
+        values.update({f"{ma.LOGGER_COUNT_PREFIX}{k}": v for k, v in self.counts.items()})
         self.pub_status.publish(ma.diagnostic_msg(ma.LOGGER_STATUS_NAME, self.get_clock().now().nanoseconds, 0,
                                                   f"{total} messages", values))
 

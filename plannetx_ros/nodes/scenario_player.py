@@ -115,9 +115,9 @@ class ScenarioPlayerNode(Node):
     # ------------------------------------------------------------------ start
     def _on_logger_status(self, msg: DiagnosticArray) -> None:
         try:
-            values, _ = ma.msg_to_status(msg, ma.LOGGER_STATUS_NAME)
+            counts, _, values = ma.msg_to_logger_status(msg)
             self._logger_ready = int(values["connected"]) >= int(values["topics"])
-            self._logger_counts = {k[len("count:"):]: int(v) for k, v in values.items() if k.startswith("count:")}
+            self._logger_counts = counts
         except (ValueError, KeyError):
             pass
 
