@@ -163,3 +163,94 @@ def test_shipped_recipes_parse_and_export_their_model(name, monkeypatch):
     mine = [s for s in trains if s.options["model"] == name]
     for prev, nxt in zip(mine, mine[1:]):
         assert nxt.options["init_from"] == f"{prev.out}/best.pt"
+
+
+def _prune_recipe(lr: float = 0.001) -> dict:
+    return {"method": "l1_structured",
+            "prune": {"train_data": "data/tiny/train", "val_data": "data/tiny/val", "target_removed": 0.5,
+                      "steps": 1, "epochs_per_step": 0, "final_epochs": 1, "lr": lr, "batch_size": 64,
+                      "seed": 0, "threads": 1, "work_dir": "runs/prune_steps"}}
+
+
+def test_a_compress_round_prunes_the_previous_round_resumes_and_refuses_other_options(tmp_path, monkeypatch,
+                                                                                       capsys):
+    """A round may compress (`plannetx-ros compress`) instead of training: the pruned artefact of round 0's
+    model is exported; a second run finds it done; another compression recipe is refused in one line."""
+    monkeypatch.chdir(tmp_path)
+    _write(tmp_path / "prune.yaml", _prune_recipe())
+    recipe = _recipe()
+    recipe["rounds"] = [recipe["rounds"][0],
+                        {"name": "pruned", "compress": {"recipe": "prune.yaml", "checkpoint": "runs/r0/best.pt",
+                                                        "out": "runs/pruned.pt"}}]
+    recipe["export"] = "models/pruned.pt"
+    path = _write(tmp_path / "chain.yaml", recipe)
+    steps = Recipe.from_yaml(path).steps
+    assert [s.kind for s in steps] == ["dataset", "train", "compress", "export"]
+    assert steps[-1].options == {"from": "runs/pruned.pt"}
+
+    assert main(["recipe", path, "--no-progress"]) == 0
+    assert "all 4 steps done" in capsys.readouterr().out
+    comp = json.loads((tmp_path / "runs/pruned.json").read_text())["compression"]
+    assert comp["source_checkpoint"] == "runs/r0/best.pt" and comp["width"] < comp["source_width"]
+    assert comp["recipe"]["lr"] == 0.001
+    assert (tmp_path / "models/pruned.pt").read_bytes() == (tmp_path / "runs/pruned.pt").read_bytes()
+
+    assert main(["recipe", path, "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert _states(out) == ["done"] * 4 and "runs/pruned.pt: l1_structured, 1 stage(s) from runs/r0/best.pt" in out
+
+    # another learning rate in the compression recipe: refused, the artefact untouched
+    before = (tmp_path / "runs/pruned.pt").read_bytes()
+    _write(tmp_path / "prune.yaml", _prune_recipe(lr=0.002))
+    assert main(["recipe", path]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "existing artefact has lr=0.001 in stage 1, prune.yaml asks 0.002" in err, err
+    assert (tmp_path / "runs/pruned.pt").read_bytes() == before
+
+    # a missing artefact whose fine-tuning folder exists is resumed, not started again
+    _write(tmp_path / "prune.yaml", _prune_recipe())
+    (tmp_path / "runs/pruned.pt").unlink()
+    (tmp_path / "runs/pruned.json").unlink()
+    assert main(["recipe", path, "--dry-run", "--overwrite"]) == 0
+    assert _states(capsys.readouterr().out) == ["done", "done", "resume", "todo"]
+    assert main(["recipe", path, "--overwrite"]) == 0
+    out = capsys.readouterr().out
+    assert "epoch 1 train" not in out and "all 4 steps done" in out   # the finished fine-tuning is not run again
+    assert json.loads((tmp_path / "runs/pruned.json").read_text())["compression"]["width"] == comp["width"]
+
+
+def test_compress_round_bad_input_is_one_line(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    _write(tmp_path / "prune.yaml", _prune_recipe())
+    train = {**NET, "out": "runs/a"}
+    cases = [
+        ({"rounds": [{"name": "a", "compress": {"recipe": "nope.yaml", "checkpoint": "x.pt", "out": "y.pt"}}]},
+         "recipe nope.yaml does not exist"),
+        ({"rounds": [{"name": "a", "train": train,
+                      "compress": {"recipe": "prune.yaml", "checkpoint": "x.pt", "out": "y.pt"}}]}, "not both"),
+        ({"rounds": [{"name": "a", "compress": {"recipe": "prune.yaml", "out": "y.pt"}}]},
+         "missing or empty ['checkpoint']"),
+        ({"rounds": [{"name": "a", "compress": {"recipe": "prune.yaml", "checkpoint": "x.pt", "out": "y"}}]},
+         "ending in .pt"),
+    ]
+    for recipe, what in cases:
+        assert main(["recipe", _write(tmp_path / "r.yaml", recipe), "--dry-run"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and what in err, err
+
+
+def test_the_shipped_pruned_recipe_chains_its_rounds(monkeypatch):
+    """configs/train/plannetx_pruned.yaml: pruning of the shipped plannetx, then DAgger rounds, each
+    aggregating with and compressing the previous round's artefact; the last one is exported."""
+    monkeypatch.chdir(ROOT)
+    steps = Recipe.from_yaml("configs/train/plannetx_pruned.yaml").steps
+    comps = [s for s in steps if s.kind == "compress"]
+    assert comps[0].options["checkpoint"] == "plannetx_ros/models/plannetx.pt" and len(comps) >= 2
+    assert all(s.options["method"] == "l1_structured" for s in comps)
+    for prev, nxt in zip(comps, comps[1:]):
+        assert nxt.options["checkpoint"] == prev.out
+        own = [s for s in steps if s.kind == "aggregate" and s.round == nxt.round]
+        assert own and all(s.options["checkpoint"] in (prev.out, "runs/plannetx_dagger13/best.pt") for s in own)
+        assert any(s.options["checkpoint"] == prev.out for s in own)
+    assert steps[-1].kind == "export" and steps[-1].out == "plannetx_ros/models/plannetx_pruned.pt"
+    assert steps[-1].options["from"] == comps[-1].out

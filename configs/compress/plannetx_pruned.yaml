@@ -9,11 +9,9 @@
 #      with the parent's loss (gamma, row term), loss-proportional sampling and a weight average, model
 #      selection on the states the parent visits (val_pol), the widened and the paper's distribution
 #      (3 epochs).
-# Stage 3, a DAgger round of the pruned model itself, is configs/compress/plannetx_pruned_ft.yaml (its
-# header has the whole sequence of commands; the parent's sha256 is in the artefact's metadata).
-# Data (data/dagger, data/wide, data/paper: the recipe configs/train/plannetx.yaml) and:
-#   plannetx-ros dataset --out data/compress --train 20000 --val 5000 --test 5000 --overspeed
-#   plannetx-ros dataset --out data/compress_ft --splits train --train 100000 --seed 7 --overspeed
+# Stages 3-6, DAgger rounds of the pruned model itself, are configs/compress/plannetx_pruned_ft{,2,3,4}.yaml;
+# configs/train/plannetx_pruned.yaml runs the whole derivation (data, this file's round `prune`, the
+# rounds, the export): `plannetx-ros recipe configs/train/plannetx_pruned.yaml`. This file alone:
 #   plannetx-ros compress configs/compress/plannetx_pruned.yaml plannetx_ros/models/plannetx.pt \
 #       runs/compress/plannetx_pruned_r13.pt
 method: l1_structured

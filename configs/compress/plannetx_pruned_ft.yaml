@@ -1,20 +1,14 @@
-# Stage 3 of the shipped plannetx_pruned: fine-tuning of the pruned PlanNetX (the output of
-# configs/compress/plannetx_pruned.yaml) on its own closed-loop states (a DAgger round of the pruned
-# model: it drives the scenario kinds, the MPC labels every visited problem; twice) and all the data its
-# parent was trained on (round 13 of configs/train/plannetx.yaml), with the parent's loss (gamma,
-# row term), loss-proportional sampling and a weight average; model selection on the states the
-# parent visits (val_pol), the widened and the paper's distribution. The target is relative to the
-# original model's parameters (kept in the pruned checkpoint's compression record), so this run
-# removes nothing more and only fine-tunes. Reproduce the shipped artefact (after the two stages):
-#   plannetx-ros compress configs/compress/plannetx_pruned.yaml plannetx_ros/models/plannetx.pt \
-#       runs/compress/plannetx_pruned_r13.pt
-#   plannetx-ros aggregate --out data/dagger/dpr13_pol --policy plannetx --checkpoint runs/compress/plannetx_pruned_r13.pt \
-#       --n-per-kind 100 --seed 2800000 --beta 0 --rng-seed 28 --workers 2
-#   plannetx-ros aggregate --out data/dagger/dpr13_hard --policy plannetx --checkpoint runs/compress/plannetx_pruned_r13.pt \
-#       --kinds close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low,speed_limit_down \
-#       --n-per-kind 150 --seed 2900000 --beta 0 --rng-seed 29 --workers 2
+# The first DAgger round of the pruned PlanNetX (the output of configs/compress/plannetx_pruned.yaml): the pruned model drives the scenario kinds from perturbed starts, the MPC
+# labels every visited problem (dpr13_pol, dpr13_hard: counted twice), then 2 epochs on them, all the data its parent was trained on (round 13 of configs/train/plannetx.yaml),
+# with the parent's loss (gamma 0.8, row term), loss-proportional sampling and a weight average; model
+# selection on the states the parent visits (val_pol), the widened and the paper's distribution. The
+# target is relative to the original model's parameters (kept in the pruned checkpoint's compression
+# record), so this run removes nothing more and only fine-tunes.
+# Run by configs/train/plannetx_pruned.yaml (the whole derivation of the shipped plannetx_pruned:
+# `plannetx-ros recipe configs/train/plannetx_pruned.yaml`), round dagger1:
 #   plannetx-ros compress configs/compress/plannetx_pruned_ft.yaml runs/compress/plannetx_pruned_r13.pt \
-#       plannetx_ros/models/plannetx_pruned.pt --overwrite
+#       runs/compress/plannetx_pruned_r13_ft.pt
+# after that round's aggregations (the recipe's lines).
 method: l1_structured
 prune:
   train_data: data/dagger/dpr13_hard,data/dagger/dpr13_pol,data/dagger/dpr13_hard,data/dagger/dpr13_pol,data/dagger/d12_hard,data/dagger/d12_pol,data/dagger/d11_hard,data/dagger/d11_pol,data/dagger/d10_hard,data/dagger/d10_pol,data/dagger/d9_hard,data/dagger/d9_pol,data/dagger/d7_hard,data/dagger/d7_pol,data/dagger/d6_hard,data/dagger/d6_pol,data/dagger/d5_hard,data/dagger/d5_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train,data/paper/train

@@ -6,7 +6,7 @@ exists with the step's options and is complete is skipped, a partial one is resu
 made with other options stops the recipe with one line naming it (nothing is deleted; an export over
 a different file needs ``--overwrite``). The dataset and aggregate steps are the commands of the same
 names with the options written in the recipe (their defaults otherwise), the train steps are
-`plannetx-ros train` on the round's TrainConfig.
+`plannetx-ros train` on the round's TrainConfig, the compress steps `plannetx-ros compress`.
 """
 from __future__ import annotations
 
@@ -106,6 +106,12 @@ def _plan(recipe: Any, overwrite: bool) -> list[tuple[Any, Any, str, Any]]:
             line = (f"plannetx-ros train ({step.round}: {tcfg.model}{init}, {tcfg.epochs} epoch(s)"
                     f"{f', stop after {tcfg.stop_after}' if tcfg.stop_after else ''} on {tcfg.train_data})")
             plan.append((step, status, line, ("train", tcfg)))
+        elif step.kind == "compress":
+            o = step.options
+            status = rc.compress_status(o["recipe"], o["checkpoint"], step.out)
+            line = f"plannetx-ros compress {o['recipe']} {o['checkpoint']} {step.out} ({step.round}: {o['method']})"
+            plan.append((step, status, line, ("compress", argparse.Namespace(
+                recipe=o["recipe"], checkpoint=o["checkpoint"], out=step.out, overwrite=False))))
         else:
             status = rc.export_status(step.options["from"], step.out)
             if status.state == "mismatch" and overwrite:
@@ -131,6 +137,7 @@ def _export(src: str, dst: str) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..core.learning.recipe import Recipe
     from . import aggregate as agg_cmd
+    from . import compress as compress_cmd
     from . import dataset as ds_cmd
     from .train import run_training
 
@@ -169,6 +176,8 @@ def run(args: argparse.Namespace) -> int:
             agg_cmd.run(what)
         elif kind == "train":
             run_training(what, progress=not args.no_progress)
+        elif kind == "compress":
+            compress_cmd.run(what)
         else:
             _export(what.options["from"], what.out)
         print(f"== step {i + 1}/{len(plan)} done in {time.perf_counter() - t0:.0f} s", flush=True)

@@ -12,7 +12,10 @@ A recipe file (``configs/train/<name>.yaml``)::
           init_from: configs/train/init/plannetx_paper_1450k.pt
           out: runs/plannetx_dagger
           ...
-    export: plannetx_ros/models/plannetx.pt   # the last round's best.pt and best.json are copied here
+      - name: pruned           # a round compresses instead of training: `plannetx-ros compress RECIPE CHECKPOINT OUT`
+        compress: {recipe: configs/compress/plannetx_pruned.yaml, checkpoint: plannetx_ros/models/plannetx.pt,
+                   out: runs/compress/plannetx_pruned_r13.pt}
+    export: plannetx_ros/models/plannetx.pt   # the last round's best.pt (or compress OUT) + .json are copied here
     requires: configs/train/plannetx.yaml     # optional: that recipe's steps (not its export) run first
 
 The steps run in that order (datasets, then per round its aggregations and its training, then the
@@ -24,6 +27,11 @@ export). Each step's output is checked against the step before anything runs (:f
 - ``todo``: no output yet;
 - ``mismatch``: the output exists with other options: the recipe refuses to run (nothing is deleted
   or overwritten; an export over a different file needs ``--overwrite``).
+
+A compress round's "options" are its compression recipe's stage configs and its source checkpoint
+path, against the artefact's compression record (the ``recipe`` of each stage along
+``source_compression``, and the first stage's ``source_checkpoint``); it is ``resume`` while the
+artefact is missing and a stage's ``work_dir`` holds fine-tuning runs (``compress`` resumes them).
 
 What "the step's options" means per kind: a dataset split's manifest (split, seed, size, shard size,
 sampler options, OcpConfig hash); an aggregation's manifest (``AggregateConfig``, the policy backend
@@ -49,19 +57,23 @@ import yaml
 from ..config import OcpConfig
 from . import dataset as ds
 from .aggregate import AggregateConfig
+from .compress_recipe import CompressRecipe
 from .train import TrainConfig
 
-STEP_KINDS = ("dataset", "aggregate", "train", "export")
+STEP_KINDS = ("dataset", "aggregate", "train", "compress", "export")
 STATES = ("done", "resume", "todo", "mismatch")
 _TOP = ("requires", "datasets", "rounds", "export")
-_ROUND = ("name", "aggregate", "train")
+_ROUND = ("name", "aggregate", "train", "compress")
+_COMPRESS = ("recipe", "checkpoint", "out")
 
 
 @dataclasses.dataclass(frozen=True)
 class Step:
     """One step of a recipe. kind: one of ``STEP_KINDS``; out: the folder or file it writes;
     options: the command's options as written in the recipe (dataset, aggregate), the
-    ``TrainConfig`` as a dict (train) or ``{"from": best.pt}`` (export); round: its round's name."""
+    ``TrainConfig`` as a dict (train), ``{recipe, checkpoint, method, stages}`` (compress: the
+    compression recipe's path and its stage configs as dicts) or ``{"from": best.pt}`` (export);
+    round: its round's name."""
 
     kind: str
     out: str
@@ -125,16 +137,23 @@ class Recipe:
             names.add(name)
             for j, opts in enumerate(rnd.get("aggregate") or []):
                 steps.append(Step("aggregate", _out_of(p, f"rounds[{i}].aggregate[{j}]", opts), dict(opts), name))
+            if ("train" in rnd) == ("compress" in rnd):
+                raise ValueError(f"{p}: rounds[{i}] ({name}) needs a 'train' section (TrainConfig fields) "
+                                 "or a 'compress' section ({recipe, checkpoint, out}), not both")
+            if "compress" in rnd:
+                steps.append(compress_step_of(rnd["compress"], f"{p}: rounds[{i}] ({name}).compress", name))
+                continue
             if not isinstance(rnd.get("train"), dict):
-                raise ValueError(f"{p}: rounds[{i}] ({name}) needs a 'train' section (TrainConfig fields)")
+                raise ValueError(f"{p}: rounds[{i}] ({name}).train must be a mapping of TrainConfig fields")
             tcfg = train_config_of(rnd["train"], f"{p}: rounds[{i}] ({name}).train")
             steps.append(Step("train", tcfg.out, dataclasses.asdict(tcfg), name))
         if data.get("export") is not None:
             dst = data["export"]
             if not isinstance(dst, str) or not dst.endswith(".pt"):
                 raise ValueError(f"{p}: 'export' must be the destination checkpoint path (…/<name>.pt), got {dst!r}")
-            last = next(s for s in reversed(steps) if s.kind == "train")
-            steps.append(Step("export", dst, {"from": str(Path(last.out) / "best.pt")}, last.round))
+            last = next(s for s in reversed(steps) if s.kind in ("train", "compress"))
+            src = str(Path(last.out) / "best.pt") if last.kind == "train" else last.out
+            steps.append(Step("export", dst, {"from": src}, last.round))
         steps = _needed(steps, n_required)
         outs = [s.out for s in steps]
         dup = sorted({o for o in outs if outs.count(o) > 1})
@@ -151,6 +170,8 @@ def step_inputs(step: Step) -> list[str]:
         return [d.strip() for d in data.split(",") if d.strip()] + ([o["init_from"]] if o.get("init_from") else [])
     if step.kind == "aggregate":
         return [str(o["checkpoint"])] if o.get("checkpoint") else []
+    if step.kind == "compress":
+        return [o["checkpoint"], *CompressRecipe.from_yaml(o["recipe"]).data_folders()]
     if step.kind == "export":
         return [o["from"]]
     return []
@@ -193,6 +214,25 @@ def _out_of(path: Path, where: str, opts: Any) -> str:
     if not isinstance(opts, dict) or not opts.get("out"):
         raise ValueError(f"{path}: {where} must be a mapping of options with 'out', got {opts!r}")
     return str(opts["out"])
+
+
+def compress_step_of(section: Any, where: str, round_name: str) -> Step:
+    """The Step of a round's ``compress`` section (its compression recipe read and validated here)."""
+    if not isinstance(section, dict):
+        raise ValueError(f"{where} must be a mapping with keys {list(_COMPRESS)}, got {section!r}")
+    bad = sorted(set(section) - set(_COMPRESS))
+    missing = [k for k in _COMPRESS if not isinstance(section.get(k), str) or not section.get(k)]
+    if bad or missing:
+        raise ValueError(f"{where}: " + (f"unknown key(s) {bad}; " if bad else "")
+                         + (f"missing or empty {missing}; " if missing else "") + f"valid keys: {list(_COMPRESS)}")
+    if not section["out"].endswith(".pt"):
+        raise ValueError(f"{where}: 'out' must be a checkpoint path ending in .pt, got {section['out']!r}")
+    try:
+        crec = CompressRecipe.from_yaml(section["recipe"])
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
+    return Step("compress", section["out"], {"recipe": section["recipe"], "checkpoint": section["checkpoint"],
+                                             "method": crec.method, "stages": crec.records()}, round_name)
 
 
 def train_config_of(section: dict, where: str) -> TrainConfig:
@@ -298,15 +338,10 @@ def train_status(tcfg: TrainConfig) -> Status:
     with open(cpath, encoding="utf-8") as fh:
         stored = {**dataclasses.asdict(TrainConfig()), **json.load(fh)}
     free = ("time_budget_s", "stop_after")   # where a run stops, not what it computes (train.py: resume)
-    mine = dataclasses.asdict(tcfg)
-    for key in sorted(mine):
-        if key in free:
-            continue
-        a, b = stored.get(key), mine[key]
-        if isinstance(a, list):
-            a = tuple(a)
-        if a != b and not (isinstance(a, float) and isinstance(b, float) and math.isclose(a, b)):
-            return Status("mismatch", f"{out}: existing run has {key}={stored.get(key)!r}, the recipe asks {b!r}")
+    mine = {k: v for k, v in dataclasses.asdict(tcfg).items() if k not in free}
+    key = _differs({k: stored.get(k) for k in mine}, mine)
+    if key is not None:
+        return Status("mismatch", f"{out}: existing run has {key}={stored.get(key)!r}, the recipe asks {mine[key]!r}")
     records = []
     mpath = out / "metrics.jsonl"
     if mpath.exists():
@@ -317,13 +352,64 @@ def train_status(tcfg: TrainConfig) -> Status:
                   f"{out}: started, resumed")
 
 
+def _differs(have: dict, want: dict) -> Optional[str]:
+    """The first field where two config dicts differ (floats compared with ``math.isclose``), or None."""
+    for key in sorted(set(have) | set(want)):
+        a, b = have.get(key), want.get(key)
+        if isinstance(a, list):
+            a = tuple(a)
+        if isinstance(b, list):
+            b = tuple(b)
+        if a != b and not (isinstance(a, float) and isinstance(b, (int, float)) and math.isclose(a, b)):
+            return key
+    return None
+
+
+def compress_status(recipe_path: str | Path, checkpoint: str, out: str | Path) -> Status:
+    """The state of a compressed artefact against a compress round (module docstring)."""
+    crec = CompressRecipe.from_yaml(recipe_path)
+    o = Path(out)
+    side = o.with_suffix(".json")
+    if not o.exists() and not side.exists():
+        dirs = [Path(w) for s in crec.stages if (w := getattr(s, "work_dir", ""))]
+        runs = [str(d) for d in dirs if d.is_dir() and any(d.iterdir())]
+        if runs:
+            return Status("resume", f"{o}: not written yet; `compress` resumes the fine-tuning runs in "
+                                    f"{', '.join(runs)}")
+        return Status("todo", f"{o}: not compressed yet")
+    try:
+        with open(side, encoding="utf-8") as fh:
+            rec = json.load(fh)["compression"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return Status("mismatch", f"{o} exists and is not an artefact of `plannetx-ros compress` (no compression "
+                                  f"record in {side})")
+    kind = type(crec.stages[0])
+    for i in range(len(crec.stages) - 1, -1, -1):
+        if not isinstance(rec, dict):
+            return Status("mismatch", f"{o}: its record has fewer stages than the {len(crec.stages)} of {crec.path}")
+        try:
+            have = dataclasses.asdict(kind.from_dict(rec.get("recipe") or {}))
+        except (ValueError, TypeError) as exc:
+            return Status("mismatch", f"{o}: its stage {i + 1} was made with another kind of recipe ({exc})")
+        want = dataclasses.asdict(crec.stages[i])
+        key = _differs(have, want)
+        if key is not None:
+            return Status("mismatch", f"{o}: existing artefact has {key}={have.get(key)!r} in stage {i + 1}, "
+                                      f"{crec.path} asks {want.get(key)!r}")
+        if i > 0:
+            rec = rec.get("source_compression")
+    if str(rec.get("source_checkpoint")) != checkpoint:
+        return Status("mismatch", f"{o}: made from {rec.get('source_checkpoint')}, the recipe asks {checkpoint}")
+    return Status("done", f"{o}: {crec.method}, {len(crec.stages)} stage(s) from {checkpoint}")
+
+
 def export_status(src: str | Path, dst: str | Path) -> Status:
     """The state of an export (``src`` best.pt copied with its JSON to ``dst``)."""
     s, d = Path(src), Path(dst)
     if not d.exists():
         return Status("todo", f"{d}: not exported yet")
     if not s.exists():
-        return Status("mismatch", f"{d} exists and {s} is not trained yet; the export would replace it "
+        return Status("mismatch", f"{d} exists and {s} is not made yet; the export would replace it "
                                   "(pass --overwrite)")
     same = filecmp.cmp(s, d, shallow=False) and d.with_suffix(".json").exists() and \
         filecmp.cmp(s.with_suffix(".json"), d.with_suffix(".json"), shallow=False)
