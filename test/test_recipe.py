@@ -207,10 +207,19 @@ def test_a_compress_round_prunes_the_previous_round_resumes_and_refuses_other_op
     assert len(err.splitlines()) == 1 and "existing artefact has lr=0.001 in stage 1, prune.yaml asks 0.002" in err, err
     assert (tmp_path / "runs/pruned.pt").read_bytes() == before
 
-    # a missing artefact whose fine-tuning folder exists is resumed, not started again
+    # an artefact whose .pt is gone but whose .json is left is partial, not done
     _write(tmp_path / "prune.yaml", _prune_recipe())
     (tmp_path / "runs/pruned.pt").unlink()
+    assert main(["recipe", path, "--dry-run"]) == 2
+    assert "runs/pruned.pt is missing but runs/pruned.json exists" in capsys.readouterr().err
     (tmp_path / "runs/pruned.json").unlink()
+    # fine-tuning runs of other options are refused before anything runs, not found out at run time
+    _write(tmp_path / "prune.yaml", _prune_recipe(lr=0.002))
+    assert main(["recipe", path, "--dry-run"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "existing fine-tuning run has lr=0.001, the stage asks 0.002" in err, err
+    # a missing artefact whose fine-tuning folder exists is resumed, not started again
+    _write(tmp_path / "prune.yaml", _prune_recipe())
     assert main(["recipe", path, "--dry-run", "--overwrite"]) == 0
     assert _states(capsys.readouterr().out) == ["done", "done", "resume", "todo"]
     assert main(["recipe", path, "--overwrite"]) == 0
@@ -227,12 +236,19 @@ def test_compress_round_bad_input_is_one_line(tmp_path, monkeypatch, capsys):
         ({"rounds": [{"name": "a", "compress": {"recipe": "nope.yaml", "checkpoint": "x.pt", "out": "y.pt"}}]},
          "recipe nope.yaml does not exist"),
         ({"rounds": [{"name": "a", "train": train,
-                      "compress": {"recipe": "prune.yaml", "checkpoint": "x.pt", "out": "y.pt"}}]}, "not both"),
+                      "compress": {"recipe": "prune.yaml", "checkpoint": "x.pt", "out": "y.pt"}}]},
+         "has both a 'train' and a 'compress' section"),
         ({"rounds": [{"name": "a", "compress": {"recipe": "prune.yaml", "out": "y.pt"}}]},
          "missing or empty ['checkpoint']"),
         ({"rounds": [{"name": "a", "compress": {"recipe": "prune.yaml", "checkpoint": "x.pt", "out": "y"}}]},
          "ending in .pt"),
+        ({"rounds": [{"name": "a", "compress": {"recipe": "typo.yaml", "checkpoint": "x.pt", "out": "y.pt"}}]},
+         "recipe typo.yaml: "),
+        ({"rounds": [{"name": "a"}]}, "needs a 'train' section (TrainConfig fields) or a 'compress' section"),
     ]
+    bad = _prune_recipe()
+    bad["prune"]["gamma"] = "0.9"   # a string where a number is compared: one line, not a TypeError
+    _write(tmp_path / "typo.yaml", bad)
     for recipe, what in cases:
         assert main(["recipe", _write(tmp_path / "r.yaml", recipe), "--dry-run"]) == 2
         err = capsys.readouterr().err.strip()

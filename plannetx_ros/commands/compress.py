@@ -36,7 +36,7 @@ def check_out(out: str, overwrite: bool) -> None:
         raise ValueError(f"{path if path.exists() else side} exists; pass --overwrite to replace it")
     try:
         with open(side, encoding="utf-8") as fh:
-            ours = "compression" in json.load(fh)
+            ours = isinstance(json.load(fh).get("compression"), dict)
     except (OSError, ValueError):
         ours = False
     if not ours:

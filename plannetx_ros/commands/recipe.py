@@ -108,7 +108,7 @@ def _plan(recipe: Any, overwrite: bool) -> list[tuple[Any, Any, str, Any]]:
             plan.append((step, status, line, ("train", tcfg)))
         elif step.kind == "compress":
             o = step.options
-            status = rc.compress_status(o["recipe"], o["checkpoint"], step.out)
+            status = rc.compress_status(rc.compress_recipe_of(step), o["checkpoint"], step.out)
             line = f"plannetx-ros compress {o['recipe']} {o['checkpoint']} {step.out} ({step.round}: {o['method']})"
             plan.append((step, status, line, ("compress", argparse.Namespace(
                 recipe=o["recipe"], checkpoint=o["checkpoint"], out=step.out, overwrite=False))))
@@ -126,6 +126,9 @@ def _export(src: str, dst: str) -> None:
     from pathlib import Path
 
     s, d = Path(src), Path(dst)
+    missing = [str(q) for q in (s, s.with_suffix(".json")) if not q.is_file()]
+    if missing:   # checked before anything is copied, so that the pair is never half replaced
+        raise ValueError(f"cannot export {s}: {', '.join(missing)} missing")
     d.parent.mkdir(parents=True, exist_ok=True)
     for a, b in ((s.with_suffix(".json"), d.with_suffix(".json")), (s, d)):
         tmp = b.with_name(b.name + ".tmp")

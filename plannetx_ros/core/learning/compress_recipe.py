@@ -55,14 +55,22 @@ class CompressRecipe:
         if not staged and not isinstance(section, dict):
             raise ValueError(f"recipe {p}: {section_name!r} must be a mapping"
                              + (" or a list of mappings (stages)" if section_name == "prune" else ""))
+        return cls.from_records(str(path), method, section if staged else [section])
+
+    @classmethod
+    def from_records(cls, path: str, method: str, stages: list) -> "CompressRecipe":
+        """From the stage mappings (as in the file, or as ``records`` returns them); ValueError naming the
+        file and the bad field."""
+        if method not in METHODS:
+            raise ValueError(f"recipe {path}: method must be one of {METHODS}, got {method!r}")
         try:
             if method == "l1_structured":
-                stages: tuple = tuple(PruneConfig.from_dict(s) for s in (section if staged else [section]))
+                configs: tuple = tuple(PruneConfig.from_dict(s) for s in stages)
             else:
-                stages = (QuantizeConfig.from_dict({"mode": method, **section}),)
-        except ValueError as exc:
-            raise ValueError(f"recipe {p}: {exc}") from None
-        return cls(str(path), method, stages)
+                configs = tuple(QuantizeConfig.from_dict({**s, "mode": method}) for s in stages)
+        except (ValueError, TypeError) as exc:   # TypeError: a field of the wrong type compared in a check
+            raise ValueError(f"recipe {path}: {exc}") from None
+        return cls(str(path), method, configs)
 
     def data_folders(self) -> list[str]:
         """The dataset split folders the stages read (fine-tuning, validation, calibration), in order."""

@@ -23,7 +23,8 @@ export). Each step's output is checked against the step before anything runs (:f
 
 - ``done``: the output exists, was made with the step's options and is complete: the step is skipped;
 - ``resume``: a partial output of the same options (a dataset with missing shards, a training run
-  that stopped early): the step continues it (both commands resume);
+  that stopped early, a compression whose fine-tuning runs exist): the step continues it (the
+  commands resume);
 - ``todo``: no output yet;
 - ``mismatch``: the output exists with other options: the recipe refuses to run (nothing is deleted
   or overwritten; an export over a different file needs ``--overwrite``).
@@ -31,7 +32,10 @@ export). Each step's output is checked against the step before anything runs (:f
 A compress round's "options" are its compression recipe's stage configs and its source checkpoint
 path, against the artefact's compression record (the ``recipe`` of each stage along
 ``source_compression``, and the first stage's ``source_checkpoint``); it is ``resume`` while the
-artefact is missing and a stage's ``work_dir`` holds fine-tuning runs (``compress`` resumes them).
+artefact is missing and a stage's ``work_dir`` holds fine-tuning runs of that stage's options
+(``compress`` resumes them; runs of other options are a ``mismatch``). Whether such a run started from
+the same model is checked by ``compress`` itself (structured_prune: the start weights' hash), as the
+pruned start model exists only once the source is pruned.
 
 What "the step's options" means per kind: a dataset split's manifest (split, seed, size, shard size,
 sampler options, OcpConfig hash); an aggregation's manifest (``AggregateConfig``, the policy backend
@@ -123,7 +127,7 @@ class Recipe:
                 steps.append(st)
         rounds = data["rounds"]
         if not isinstance(rounds, list) or not rounds:
-            raise ValueError(f"{p}: 'rounds' must be a non-empty list of {{name, aggregate, train}}")
+            raise ValueError(f"{p}: 'rounds' must be a non-empty list of {{name, aggregate, train | compress}}")
         names: set[str] = set()
         for i, rnd in enumerate(rounds):
             if not isinstance(rnd, dict):
@@ -137,9 +141,12 @@ class Recipe:
             names.add(name)
             for j, opts in enumerate(rnd.get("aggregate") or []):
                 steps.append(Step("aggregate", _out_of(p, f"rounds[{i}].aggregate[{j}]", opts), dict(opts), name))
-            if ("train" in rnd) == ("compress" in rnd):
+            if "train" in rnd and "compress" in rnd:
+                raise ValueError(f"{p}: rounds[{i}] ({name}) has both a 'train' and a 'compress' section; "
+                                 "a round does one of them")
+            if "train" not in rnd and "compress" not in rnd:
                 raise ValueError(f"{p}: rounds[{i}] ({name}) needs a 'train' section (TrainConfig fields) "
-                                 "or a 'compress' section ({recipe, checkpoint, out}), not both")
+                                 "or a 'compress' section ({recipe, checkpoint, out})")
             if "compress" in rnd:
                 steps.append(compress_step_of(rnd["compress"], f"{p}: rounds[{i}] ({name}).compress", name))
                 continue
@@ -171,7 +178,7 @@ def step_inputs(step: Step) -> list[str]:
     if step.kind == "aggregate":
         return [str(o["checkpoint"])] if o.get("checkpoint") else []
     if step.kind == "compress":
-        return [o["checkpoint"], *CompressRecipe.from_yaml(o["recipe"]).data_folders()]
+        return [o["checkpoint"], *compress_recipe_of(step).data_folders()]
     if step.kind == "export":
         return [o["from"]]
     return []
@@ -365,12 +372,48 @@ def _differs(have: dict, want: dict) -> Optional[str]:
     return None
 
 
-def compress_status(recipe_path: str | Path, checkpoint: str, out: str | Path) -> Status:
+def compress_recipe_of(step: Step) -> CompressRecipe:
+    """The compression recipe of a compress step, from the stage configs the step recorded when the
+    recipe was read (the file is read once, by :func:`compress_step_of`)."""
+    o = step.options
+    return CompressRecipe.from_records(o["recipe"], o["method"], o["stages"])
+
+
+def _stale_runs(stage: Any) -> Optional[str]:
+    """A fine-tuning run under a pruning stage's ``work_dir`` made with other options than the stage's,
+    as one line, or None (the structural fields, which the pruning fixes at run time, are taken from
+    the run; where a run stops is not compared, as in :func:`train_status`)."""
+    work = getattr(stage, "work_dir", "")
+    if not work or not Path(work).is_dir():
+        return None
+    for cpath in sorted(Path(work).glob("*/train_config.json")):
+        try:
+            with open(cpath, encoding="utf-8") as fh:
+                have = json.load(fh)
+            want = dataclasses.asdict(stage.train_config(
+                width=have["width"], depth=have["depth"], lookahead=tuple(have["lookahead"]),
+                project=have["project"], epochs=have["epochs"], out=have["out"]))
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            return f"{cpath.parent} is not a fine-tuning run of this stage ({exc})"
+        for free in ("time_budget_s", "stop_after"):
+            want.pop(free, None)
+        key = _differs({k: have.get(k) for k in want}, want)
+        if key is not None:
+            return f"{cpath.parent}: existing fine-tuning run has {key}={have.get(key)!r}, the stage asks {want[key]!r}"
+    return None
+
+
+def compress_status(crec: CompressRecipe, checkpoint: str, out: str | Path) -> Status:
     """The state of a compressed artefact against a compress round (module docstring)."""
-    crec = CompressRecipe.from_yaml(recipe_path)
     o = Path(out)
     side = o.with_suffix(".json")
-    if not o.exists() and not side.exists():
+    if not o.exists():
+        if side.exists():
+            return Status("mismatch", f"{o} is missing but {side} exists (a partial artefact); move the .json "
+                                      "away to compress again")
+        stale = next((why for s in crec.stages if (why := _stale_runs(s))), None)
+        if stale:
+            return Status("mismatch", stale)
         dirs = [Path(w) for s in crec.stages if (w := getattr(s, "work_dir", ""))]
         runs = [str(d) for d in dirs if d.is_dir() and any(d.iterdir())]
         if runs:
@@ -381,6 +424,8 @@ def compress_status(recipe_path: str | Path, checkpoint: str, out: str | Path) -
         with open(side, encoding="utf-8") as fh:
             rec = json.load(fh)["compression"]
     except (OSError, ValueError, KeyError, TypeError):
+        rec = None
+    if not isinstance(rec, dict):
         return Status("mismatch", f"{o} exists and is not an artefact of `plannetx-ros compress` (no compression "
                                   f"record in {side})")
     kind = type(crec.stages[0])
@@ -400,6 +445,9 @@ def compress_status(recipe_path: str | Path, checkpoint: str, out: str | Path) -
             rec = rec.get("source_compression")
     if str(rec.get("source_checkpoint")) != checkpoint:
         return Status("mismatch", f"{o}: made from {rec.get('source_checkpoint')}, the recipe asks {checkpoint}")
+    if not Path(checkpoint).exists():
+        return Status("done", f"{o}: {crec.method}, {len(crec.stages)} stage(s) from {checkpoint} (which is not "
+                              "on disk now)")
     return Status("done", f"{o}: {crec.method}, {len(crec.stages)} stage(s) from {checkpoint}")
 
 
