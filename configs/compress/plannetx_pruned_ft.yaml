@@ -1,9 +1,11 @@
-# The first DAgger round of the pruned PlanNetX (the output of configs/compress/plannetx_pruned.yaml): the pruned model drives the scenario kinds from perturbed starts, the MPC
-# labels every visited problem (dpr13_pol, dpr13_hard: counted twice), then 2 epochs on them, all the data its parent was trained on (round 13 of configs/train/plannetx.yaml),
-# with the parent's loss (gamma 0.8, row term), loss-proportional sampling and a weight average; model
-# selection on the states the parent visits (val_pol), the widened and the paper's distribution. The
-# target is relative to the original model's parameters (kept in the pruned checkpoint's compression
-# record), so this run removes nothing more and only fine-tunes.
+# The first DAgger round of the pruned PlanNetX (the output of configs/compress/plannetx_pruned.yaml): the
+# pruned model drives the scenario kinds from perturbed starts, the MPC labels every visited problem
+# (dpr13_pol, dpr13_hard: counted twice), then 2 epochs on them, all the data its parent was trained on
+# (round 13 of configs/train/plannetx.yaml), with the parent's loss (gamma 0.8, row term), loss-
+# proportional sampling and a weight average; model selection on the states the parent visits (val_pol),
+# the widened and the paper's distribution. The target is relative to the original model's parameters
+# (kept in the pruned checkpoint's compression record), so this run removes nothing more and only fine-
+# tunes.
 # Run by configs/train/plannetx_pruned.yaml (the whole derivation of the shipped plannetx_pruned:
 # `plannetx-ros recipe configs/train/plannetx_pruned.yaml`), round dagger1:
 #   plannetx-ros compress configs/compress/plannetx_pruned_ft.yaml runs/compress/plannetx_pruned_r13.pt \

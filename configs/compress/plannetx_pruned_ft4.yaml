@@ -1,9 +1,10 @@
-# The fourth DAgger round (from dagger3's model): the pruned model drives the scenario kinds from perturbed starts, the MPC
-# labels every visited problem (dpr13d_pol, dpr13d_hard: counted twice), then 2 epochs on them, the earlier rounds', d13_* and all the data before,
-# with the parent's loss (gamma 0.8, row term), loss-proportional sampling and a weight average; model
-# selection on the states the parent visits (val_pol), the widened and the paper's distribution. The
-# target is relative to the original model's parameters (kept in the pruned checkpoint's compression
-# record), so this run removes nothing more and only fine-tunes.
+# The fourth DAgger round (from dagger3's model): the pruned model drives the scenario kinds from
+# perturbed starts, the MPC labels every visited problem (dpr13d_pol, dpr13d_hard: counted twice), then 2
+# epochs on them, the earlier rounds', d13_* and all the data before, with the parent's loss (gamma 0.8,
+# row term), loss-proportional sampling and a weight average; model selection on the states the parent
+# visits (val_pol), the widened and the paper's distribution. The target is relative to the original
+# model's parameters (kept in the pruned checkpoint's compression record), so this run removes nothing
+# more and only fine-tunes.
 # Run by configs/train/plannetx_pruned.yaml (the whole derivation of the shipped plannetx_pruned:
 # `plannetx-ros recipe configs/train/plannetx_pruned.yaml`), round dagger4:
 #   plannetx-ros compress configs/compress/plannetx_pruned_ft4.yaml runs/compress/plannetx_pruned_r13_ft3.pt \
