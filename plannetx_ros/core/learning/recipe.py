@@ -69,6 +69,8 @@ STATES = ("done", "resume", "todo", "mismatch")
 _TOP = ("requires", "datasets", "rounds", "export")
 _ROUND = ("name", "aggregate", "train", "compress")
 _COMPRESS = ("recipe", "checkpoint", "out")
+# TrainConfig fields that say where a run stops, not what it computes (train.py: resume)
+_FREE = ("time_budget_s", "stop_after")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -344,8 +346,7 @@ def train_status(tcfg: TrainConfig) -> Status:
         return Status("todo", f"{out}: not trained yet")
     with open(cpath, encoding="utf-8") as fh:
         stored = {**dataclasses.asdict(TrainConfig()), **json.load(fh)}
-    free = ("time_budget_s", "stop_after")   # where a run stops, not what it computes (train.py: resume)
-    mine = {k: v for k, v in dataclasses.asdict(tcfg).items() if k not in free}
+    mine = {k: v for k, v in dataclasses.asdict(tcfg).items() if k not in _FREE}
     key = _differs({k: stored.get(k) for k in mine}, mine)
     if key is not None:
         return Status("mismatch", f"{out}: existing run has {key}={stored.get(key)!r}, the recipe asks {mine[key]!r}")
@@ -395,7 +396,7 @@ def _stale_runs(stage: Any) -> Optional[str]:
                 project=have["project"], epochs=have["epochs"], out=have["out"]))
         except (OSError, ValueError, KeyError, TypeError) as exc:
             return f"{cpath.parent} is not a fine-tuning run of this stage ({exc})"
-        for free in ("time_budget_s", "stop_after"):
+        for free in _FREE:
             want.pop(free, None)
         key = _differs({k: have.get(k) for k in want}, want)
         if key is not None:
