@@ -215,6 +215,34 @@ def make_broken_mpc_chain(real, mpc=None, budget_s=0.0):
     return chain
 
 
+def test_chain_mpc_stage_never_reverses_within_the_step():
+    """Near standstill behind a stopped car (a state of the closed loop on USA_US101-4), the MPC's first
+    snap takes v below 0 within the step (the OCP bounds v at the stages only); the chain's MPC stage
+    raises it to the stop bound, keeps the plan a roll-out of its controls and says so."""
+    _need_shipped()
+    from plannetx_ros.core.dynamics import cubic_min, stop_margin
+
+    x0 = np.array([24.288074701190986, 0.002680859766855329, -0.03333213007151932, 0.27882028756859056])
+    p = PlanningProblem(x0, predict_lead(26.788210775057564, 0.0, 0.0, N, CFG.t_d, CFG.t_acc), (30.0, 30.0, math.inf))
+    bare = make_planner("mpc", CFG).plan(p)
+    assert stop_margin(x0, bare.controls[0], CFG.t_d, CFG.j_max) < 0.0   # the case is real for the MPC
+    chain = make_planner("plannetx_safe", CFG, budget_s=0.0)
+    chain.learned = _Fixed(chain.learned, "violate")
+    plan = chain.plan(p)
+    assert plan.status.solver_status.startswith("mpc_") and "so that the ego can stop" in plan.status.message
+    u0 = float(plan.controls[0])
+    assert u0 > bare.controls[0] and stop_margin(x0, u0, CFG.t_d, CFG.j_max) >= 0.0
+    assert cubic_min(x0[1], x0[2], x0[3] / 2.0, u0 / 6.0, CFG.t_d) >= 0.0   # v >= 0 all through the step
+    np.testing.assert_allclose(plan.states, rollout(x0, plan.controls, CFG.t_d), atol=1e-12)
+    assert plan.status.success == check_plan(CFG, plan.states, p).ok()
+    # away from standstill the MPC's plan passes through unchanged
+    q = PlanningProblem([0.0, 20.0, 0.0, 0.0], predict_lead(60.0, 20.0, 0.0, N, CFG.t_d, CFG.t_acc))
+    ref = make_planner("mpc", CFG).plan(q)
+    got = chain.plan(q)
+    assert "so that the ego can stop" not in got.status.message
+    np.testing.assert_allclose(got.controls, ref.controls, atol=1e-6)
+
+
 def test_chain_budget_gives_braking_plan_in_time():
     _need_shipped()
     import time

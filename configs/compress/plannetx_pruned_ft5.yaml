@@ -1,14 +1,12 @@
-# A fifth DAgger round of the pruned PlanNetX, measured and not shipped (BENCHMARKS.md, Compression):
-# plannetx_pruned_ft4.yaml again, from the shipped plannetx_pruned (round dagger4 of
-# configs/train/plannetx_pruned.yaml) on its own closed-loop states (dpr13e_pol, dpr13e_hard: counted
-# twice) and all the data before. Not a round of that recipe; its commands:
-#   plannetx-ros aggregate --out data/dagger/dpr13e_pol --policy plannetx --checkpoint runs/compress/plannetx_pruned_r13_ft4.pt \
-#       --n-per-kind 100 --seed 3600000 --beta 0 --rng-seed 36 --workers 2
-#   plannetx-ros aggregate --out data/dagger/dpr13e_hard --policy plannetx --checkpoint runs/compress/plannetx_pruned_r13_ft4.pt \
-#       --kinds close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low,speed_limit_down \
-#       --n-per-kind 150 --seed 3700000 --beta 0 --rng-seed 37 --workers 2
+# The fifth DAgger round (from dagger4's model): the pruned model drives the scenario kinds from
+# perturbed starts, the MPC labels every visited problem (dpr13e_pol, dpr13e_hard: counted twice), then 2
+# epochs on them, the earlier rounds' and all the data before, with plannetx_pruned_ft4.yaml's options
+# otherwise. This run removes nothing more and only fine-tunes.
+# Run by configs/train/plannetx_pruned.yaml (the whole derivation of the shipped plannetx_pruned:
+# `plannetx-ros recipe configs/train/plannetx_pruned.yaml`), round dagger5:
 #   plannetx-ros compress configs/compress/plannetx_pruned_ft5.yaml runs/compress/plannetx_pruned_r13_ft4.pt \
 #       runs/compress/plannetx_pruned_r13_ft5.pt
+# after that round's aggregations (the recipe's lines).
 method: l1_structured
 prune:
   train_data: data/dagger/dpr13e_hard,data/dagger/dpr13e_pol,data/dagger/dpr13e_hard,data/dagger/dpr13e_pol,data/dagger/dpr13d_hard,data/dagger/dpr13d_pol,data/dagger/dpr13c_hard,data/dagger/dpr13c_pol,data/dagger/dpr13b_hard,data/dagger/dpr13b_pol,data/dagger/dpr13_hard,data/dagger/dpr13_pol,data/dagger/d13_hard,data/dagger/d13_pol,data/dagger/d12_hard,data/dagger/d12_pol,data/dagger/d11_hard,data/dagger/d11_pol,data/dagger/d10_hard,data/dagger/d10_pol,data/dagger/d9_hard,data/dagger/d9_pol,data/dagger/d7_hard,data/dagger/d7_pol,data/dagger/d6_hard,data/dagger/d6_pol,data/dagger/d5_hard,data/dagger/d5_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train,data/paper/train

@@ -11,7 +11,7 @@
 # (their headers say what each does):
 #   prune      configs/compress/plannetx_pruned.yaml: 4 pruning steps on sampled paper-distribution data,
 #              then 3 epochs on all the data of the parent's last round;
-#   dagger1-4  configs/compress/plannetx_pruned_ft{,2,3,4}.yaml: a DAgger round of the pruned model each
+#   dagger1-5  configs/compress/plannetx_pruned_ft{,2,3,4,5}.yaml: a DAgger round of the pruned model each
 #              (it drives the scenario kinds from perturbed starts, the MPC labels every visited
 #              problem), 2 epochs on its own states (twice), the earlier rounds' and all the data before.
 # The aggregation dpr13b_* was collected with the then-shipped plannetx_ros/models/plannetx_pruned.pt,
@@ -68,4 +68,13 @@ rounds:
          n_per_kind: 150, seed: 3500000, beta: 0, rng_seed: 35, workers: 2}
     compress: {recipe: configs/compress/plannetx_pruned_ft4.yaml, checkpoint: runs/compress/plannetx_pruned_r13_ft3.pt,
                out: runs/compress/plannetx_pruned_r13_ft4.pt}
+  - name: dagger5     # dagger4's model on its own states
+    aggregate:
+      - {out: data/dagger/dpr13e_pol, policy: plannetx, checkpoint: runs/compress/plannetx_pruned_r13_ft4.pt,
+         n_per_kind: 100, seed: 3600000, beta: 0, rng_seed: 36, workers: 2}
+      - {out: data/dagger/dpr13e_hard, policy: plannetx, checkpoint: runs/compress/plannetx_pruned_r13_ft4.pt,
+         kinds: "close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low,speed_limit_down",
+         n_per_kind: 150, seed: 3700000, beta: 0, rng_seed: 37, workers: 2}
+    compress: {recipe: configs/compress/plannetx_pruned_ft5.yaml, checkpoint: runs/compress/plannetx_pruned_r13_ft4.pt,
+               out: runs/compress/plannetx_pruned_r13_ft5.pt}
 export: plannetx_ros/models/plannetx_pruned.pt

@@ -9,7 +9,11 @@ The paper names a safety filter as future work; a planner that is put in a car n
    solution shifted by one stage when that matches, else from the rejected learned plan: the
    paper's "MPC warm start", ``MpcPlanner.plan(problem, guess=...)``; the status names the start) ->
    ``solver_status="mpc_<its status>"``; its ``success`` is the MPC's (False where a violation is
-   unavoidable, with the MPC's reason);
+   unavoidable, with the MPC's reason). Where the MPC's first control would leave the ego no way to
+   stop without reversing (the OCP bounds v at the stages only, so near standstill its first snap
+   can dip v below 0 within the step), its plan is projected as the learned plans are
+   (``dynamics.project_plan``: the first control raised to the stop bound) and checked again; the
+   message says so;
 3. otherwise (the MPC failed, or did not answer within ``budget_s``) the braking plan ->
    ``solver_status="braking"``, ``success=False``, ``fallback_used=True``.
 
@@ -29,8 +33,12 @@ import threading
 import time
 from typing import Any, Optional
 
+import numpy as np
+
 from ..canonical import canonical_problem
 from ..config import OcpConfig
+from ..constraints import check_plan
+from ..dynamics import box_limits, project_plan, stop_margin
 from ..types import Plan, PlanningProblem, PlanStatus
 from .fallback import braking_plan
 
@@ -141,8 +149,10 @@ class SafePlanner:
         if second is not None and not second[0].status.fallback_used:
             plan, start = second
             st = plan.status
-            return self._emit(plan, t0, "mpc", f"{why}; MPC plan ({_START_TEXT.get(start, start)}): {st.message}",
-                              success=st.success, solver_status=f"mpc_{st.solver_status}")
+            plan, success, note = self._hold_stop(plan, problem)
+            return self._emit(plan, t0, "mpc",
+                              f"{why}; MPC plan ({_START_TEXT.get(start, start)}): {st.message}{note}",
+                              success=success, solver_status=f"mpc_{st.solver_status}")
         reason = late or f"MPC failed ({second[0].status.message if second is not None else 'no plan'})"
         states, controls = braking_plan(self.config, problem.x0)
         status = PlanStatus(planner=self.name, success=False, solver_status="braking",
@@ -151,6 +161,25 @@ class SafePlanner:
         self.stage_counts["braking"] += 1
         log.warning("%s: %s", self.name, status.message)
         return Plan(states, controls, status)
+
+    def _hold_stop(self, plan: Plan, problem: PlanningProblem) -> tuple[Plan, bool, str]:
+        """(the MPC's plan, its success, '') where its first control leaves the ego a way to stop
+        without reversing; else the plan projected as the learned plans are (``dynamics.project_plan``:
+        the first control raised to the stop bound), its success from the MPC's and ``check_plan``, and
+        a note for the message. The OCP bounds v at the stages only: near standstill the MPC's first
+        snap can take v below 0 within the step (-1e-4 m/s), which a car would execute as reversing."""
+        cfg = self.config
+        x0 = np.asarray(problem.x0, dtype=np.float64)
+        u0 = float(plan.controls[0])
+        if stop_margin(x0, u0, cfg.t_d, cfg.j_max) >= 0.0:
+            return plan, plan.status.success, ""
+        X, U = project_plan(x0, plan.controls, cfg.t_d, *box_limits(cfg.a_min, cfg.a_max, cfg.j_min, cfg.j_max))
+        check = check_plan(cfg, X, problem)
+        ok = plan.status.success and check.ok()
+        note = (f"; first control raised from {u0:.6g} to {U[0]:.6g} m/s^4 so that the ego can stop without "
+                f"reversing within the step" + ("" if check.ok() else f"; the projected plan: {check.message()}"))
+        status = dataclasses.replace(plan.status, max_slack=check.max_slack, max_violation=check.max_hard)
+        return Plan(X, U, status), ok, note
 
     def _mpc(self, problem: PlanningProblem, guess: Optional[Plan],
              t0: float) -> tuple[Optional[tuple[Plan, str]], str]:
