@@ -156,6 +156,9 @@ def test_fine_tune_from_checkpoint(tmp_path):
     tuned = torch.load(tmp_path / "ft" / "last.pt", weights_only=False)["model"]
     for k, v in init.state_dict().items():
         torch.testing.assert_close(tuned[k], v, atol=1e-6, rtol=0)
-    with pytest.raises(ValueError, match="init_from"):
-        train(TrainConfig(model="plannetx", width=32, depth=1, epochs=1, init_from=str(path),
+    with pytest.raises(ValueError, match="init_from"):   # another depth
+        train(TrainConfig(model="plannetx", width=16, depth=2, epochs=1, init_from=str(path),
                           out=str(tmp_path / "ft2")), CFG, data, data)
+    with pytest.raises(ValueError, match="init_from"):   # a narrower run
+        train(TrainConfig(model="plannetx", width=8, depth=1, epochs=1, init_from=str(path),
+                          out=str(tmp_path / "ft3")), CFG, data, data)

@@ -344,6 +344,31 @@ def test_enc_initialised_from_a_policy_plans_exactly_like_it(tiny):
         init_enc_from_policy(PlanNetXEnc(CFG, 32, 2, lookahead=(2,)), src, "test")
 
 
+def test_a_widened_policy_plans_like_the_narrow_one(tiny):
+    """Net2WiderNet: without noise the wider model computes the same plan (to float rounding); with
+    the default noise the copies differ and the plan stays close."""
+    from plannetx_ros.core.learning.train import init_wider_from_policy
+
+    torch.manual_seed(7)
+    src = PlanNetX(CFG, 24, 3, lookahead=(1, 5), project=True).eval().double()
+    x0, P = torch.tensor(tiny.x0[:8]), torch.tensor(tiny.P[:8])
+    with torch.no_grad():
+        Xa, Ua = src(x0, P)
+    for noise, tol in ((0.0, 1e-9), (1e-3, 0.5)):
+        wide = PlanNetX(CFG, 40, 3, lookahead=(1, 5), project=True).double()
+        init_wider_from_policy(wide, src, "test", noise=noise)
+        with torch.no_grad():
+            Xb, Ub = wide.eval()(x0, P)
+        np.testing.assert_allclose(Ub.numpy(), Ua.numpy(), rtol=0, atol=tol * float(Ua.abs().max()))
+        if noise:   # no copy equals the unit it was copied from
+            new, old = wide.policy[0].weight[24:], src.policy[0].weight
+            assert float((new[:, None, :] - old[None]).abs().amax(dim=2).min()) > 0
+    with pytest.raises(ValueError, match="only the width may grow"):
+        init_wider_from_policy(PlanNetX(CFG, 40, 2, lookahead=(1, 5)), src, "test")
+    with pytest.raises(ValueError, match="only the width may grow"):
+        init_wider_from_policy(PlanNetX(CFG, 16, 3, lookahead=(1, 5)), src, "test")
+
+
 def test_ema_checkpoint_is_the_average_of_the_raw_weights_and_resumes(tmp_path, tiny):
     from plannetx_ros.core.learning.checkpoint import load_checkpoint
     from plannetx_ros.core.learning.train import train

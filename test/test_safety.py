@@ -217,8 +217,8 @@ def make_broken_mpc_chain(real, mpc=None, budget_s=0.0):
 
 def test_chain_mpc_stage_never_reverses_within_the_step():
     """Near standstill behind a stopped car (a state of the closed loop on USA_US101-4), the MPC's first
-    snap takes v below 0 within the step (the OCP bounds v at the stages only); the chain's MPC stage
-    raises it to the stop bound, keeps the plan a roll-out of its controls and says so."""
+    snap leaves the ego no way to stop without reversing (the OCP bounds v at the stages only); the
+    chain's MPC stage raises it to the stop bound, follows it with the braking plan and says so."""
     _need_shipped()
     from plannetx_ros.core.dynamics import cubic_min, stop_margin
 
@@ -233,8 +233,8 @@ def test_chain_mpc_stage_never_reverses_within_the_step():
     u0 = float(plan.controls[0])
     assert u0 > bare.controls[0] and stop_margin(x0, u0, CFG.t_d, CFG.j_max) >= 0.0
     assert cubic_min(x0[1], x0[2], x0[3] / 2.0, u0 / 6.0, CFG.t_d) >= 0.0   # v >= 0 all through the step
-    np.testing.assert_allclose(plan.states, rollout(x0, plan.controls, CFG.t_d), atol=1e-12)
-    assert plan.status.success == check_plan(CFG, plan.states, p).ok()
+    np.testing.assert_allclose(plan.states, rollout(x0, plan.controls, CFG.t_d), atol=1e-9)
+    assert plan.states[:, 1].min() >= 0.0 and plan.status.success == check_plan(CFG, plan.states, p).ok()
     # away from standstill the MPC's plan passes through unchanged
     q = PlanningProblem([0.0, 20.0, 0.0, 0.0], predict_lead(60.0, 20.0, 0.0, N, CFG.t_d, CFG.t_acc))
     ref = make_planner("mpc", CFG).plan(q)

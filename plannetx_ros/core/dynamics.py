@@ -150,23 +150,6 @@ def project_control(u: float, x: np.ndarray, t_d: float, lo: np.ndarray, hi: np.
     return float(u)
 
 
-def project_plan(x0: np.ndarray, controls: np.ndarray, t_d: float, lo: np.ndarray,
-                 hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`project_control` along a whole plan: states (N+1, 4) and controls (N,) from x0 (4,), each
-    control projected at the state it is applied in (the first one with ``first=True``). The numpy
-    rendering of what the learned planners' roll-outs do in their loops, for a plan made elsewhere
-    (the MPC stage of ``plannetx_safe``)."""
-    a_d, b_d = discrete_matrices(t_d)
-    controls = np.asarray(controls, dtype=np.float64).reshape(-1)
-    states = np.empty((controls.shape[0] + 1, N_X))
-    states[0] = x0
-    out = np.empty_like(controls)
-    for k, u in enumerate(controls):
-        out[k] = project_control(float(u), states[k], t_d, lo, hi, first=k == 0)
-        states[k + 1] = a_d @ states[k] + b_d * out[k]
-    return states, out
-
-
 def casadi_step(t_d: float):
     """CasADi rendering: a ``casadi.Function('f', [x, u], [x_next])`` built from the same A_d, B_d."""
     import casadi as ca

@@ -55,7 +55,8 @@ class TrainConfig:
     a DAgger round that hands its model to the next collection);
     init_from: checkpoint whose weights initialise the model (fine-tuning; same class and arguments,
     except ``project``, which changes no weight; a PlanNetX checkpoint may also start a PlanNetXEnc
-    of the same width, depth and look-ahead: see ``init_enc_from_policy``);
+    of the same width, depth and look-ahead: see ``init_enc_from_policy``, or a wider PlanNetX of the
+    same depth and look-ahead, computing the same plan: see ``init_wider_from_policy``);
     project: clamp the learned controls to the OCP's a, j boxes in the roll-out (PlanNetX models;
     see ``models.PlanNetX``);
     ema: decay per optimiser step of an exponential moving average of the weights (0 = off). When on,
@@ -259,6 +260,44 @@ def init_enc_from_policy(model: PlanNetXEnc, init: PlanNetX, source: str = "") -
     log.info("PlanNetXEnc initialised from the PlanNetX policy of %s (latent columns zero)", source)
 
 
+def init_wider_from_policy(model: PlanNetX, init: PlanNetX, source: str = "", noise: float = 1e-3) -> None:
+    """Start a PlanNetX from a trained narrower one of the same depth, look-ahead and inputs, computing
+    the same plan (function-preserving widening, Net2WiderNet): each new hidden unit copies the
+    incoming weights of a randomly chosen old unit of its layer, and the outgoing weights of every
+    copied unit are split evenly among its copies. Why: the extra capacity starts from the trained
+    solution instead of from scratch. ``noise``: relative std of a perturbation of the copies' incoming
+    weights, without which copies of one unit get equal gradients and stay equal. Uses torch's global
+    generator (seeded by ``train``). ValueError on another depth, look-ahead or a smaller width."""
+    if (init.depth, init.lookahead, type(init)) != (model.depth, model.lookahead, type(model)) \
+            or init.width > model.width:
+        raise ValueError(f"TrainConfig.init_from: {source} is a {type(init).__name__} with width {init.width}, "
+                         f"depth {init.depth}, lookahead {list(init.lookahead)}; this run's "
+                         f"{type(model).__name__} has width {model.width}, depth {model.depth}, lookahead "
+                         f"{list(model.lookahead)} (only the width may grow)")
+    src = [m for m in init.policy if isinstance(m, torch.nn.Linear)]
+    dst = [m for m in model.policy if isinstance(m, torch.nn.Linear)]
+    w_old, w_new = init.width, model.width
+    with torch.no_grad():
+        prev_map: Optional[torch.Tensor] = None    # the previous layer's unit -> source unit map
+        prev_count: Optional[torch.Tensor] = None  # how many copies each source unit of it has
+        for i, (a, b) in enumerate(zip(src, dst)):
+            last = i == len(src) - 1
+            rows = torch.arange(1) if last else \
+                torch.cat([torch.arange(w_old), torch.randint(0, w_old, (w_new - w_old,))])
+            weight = a.weight[rows]
+            if prev_map is not None:
+                weight = weight[:, prev_map] / prev_count[prev_map]
+            bias = a.bias[rows].clone()
+            if not last and w_new > w_old:
+                extra = weight[w_old:]
+                extra += noise * extra.abs().mean() * torch.randn_like(extra)
+            b.weight.copy_(weight)
+            b.bias.copy_(bias)
+            prev_map = rows
+            prev_count = torch.bincount(rows, minlength=w_old).to(weight.dtype)
+    log.info("PlanNetX of width %d widened from the width-%d policy of %s", w_new, w_old, source)
+
+
 def _tensors(data: ds.ExpertData) -> tuple[torch.Tensor, ...]:
     f = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32)  # noqa: E731
     return f(data.x0), f(data.P), f(data.X), f(data.U)
@@ -332,6 +371,8 @@ def train(tcfg: TrainConfig, cfg: Optional[OcpConfig] = None,
         init, init_meta = load_checkpoint(tcfg.init_from, cfg)
         if type(init) is PlanNetX and type(model) is PlanNetXEnc:
             init_enc_from_policy(model, init, tcfg.init_from)
+        elif isinstance(init, PlanNetX) and isinstance(model, PlanNetX) and init.width < model.width:
+            init_wider_from_policy(model, init, tcfg.init_from)
         else:
             shape_args = lambda a: {k: v for k, v in a.items() if k != "project"}  # noqa: E731
             if type(init) is not type(model) or shape_args(init_meta["model_args"]) != shape_args(

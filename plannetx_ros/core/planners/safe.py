@@ -11,8 +11,8 @@ The paper names a safety filter as future work; a planner that is put in a car n
    ``solver_status="mpc_<its status>"``; its ``success`` is the MPC's (False where a violation is
    unavoidable, with the MPC's reason). Where the MPC's first control would leave the ego no way to
    stop without reversing (the OCP bounds v at the stages only, so near standstill its first snap
-   can dip v below 0 within the step), its plan is projected as the learned plans are
-   (``dynamics.project_plan``: the first control raised to the stop bound) and checked again; the
+   can take v below 0 within the next step), that control is raised to the learned plans' stop bound
+   (``dynamics.project_control``), the braking plan follows it, the plan is checked again and the
    message says so;
 3. otherwise (the MPC failed, or did not answer within ``budget_s``) the braking plan ->
    ``solver_status="braking"``, ``success=False``, ``fallback_used=True``.
@@ -38,7 +38,7 @@ import numpy as np
 from ..canonical import canonical_problem
 from ..config import OcpConfig
 from ..constraints import check_plan
-from ..dynamics import box_limits, project_plan, stop_margin
+from ..dynamics import box_limits, project_control, step, stop_margin
 from ..types import Plan, PlanningProblem, PlanStatus
 from .fallback import braking_plan
 
@@ -164,22 +164,27 @@ class SafePlanner:
 
     def _hold_stop(self, plan: Plan, problem: PlanningProblem) -> tuple[Plan, bool, str]:
         """(the MPC's plan, its success, '') where its first control leaves the ego a way to stop
-        without reversing; else the plan projected as the learned plans are (``dynamics.project_plan``:
-        the first control raised to the stop bound), its success from the MPC's and ``check_plan``, and
-        a note for the message. The OCP bounds v at the stages only: near standstill the MPC's first
-        snap can take v below 0 within the step (-1e-4 m/s), which a car would execute as reversing."""
+        without reversing; else a plan whose first control is raised to the stop bound of the learned
+        plans (``dynamics.project_control``, first stage) and which then follows the braking plan
+        (the ego is being stopped, and the braking plan never reverses), its success from the MPC's
+        and ``check_plan``, and a note for the message. Why: the OCP bounds v at the stages only, so
+        near standstill the MPC's first snap can leave the ego in a state from which every control
+        reverses it within the next step, which a car would execute as rolling backwards."""
         cfg = self.config
         x0 = np.asarray(problem.x0, dtype=np.float64)
         u0 = float(plan.controls[0])
         if stop_margin(x0, u0, cfg.t_d, cfg.j_max) >= 0.0:
             return plan, plan.status.success, ""
-        X, U = project_plan(x0, plan.controls, cfg.t_d, *box_limits(cfg.a_min, cfg.a_max, cfg.j_min, cfg.j_max))
+        u1 = project_control(u0, x0, cfg.t_d, *box_limits(cfg.a_min, cfg.a_max, cfg.j_min, cfg.j_max), first=True)
+        Xb, Ub = braking_plan(cfg, step(x0, u1, cfg.t_d))
+        n = cfg.horizon
+        X, U = np.vstack([x0[None], Xb[:n]]), np.concatenate([[u1], Ub[:n - 1]])
         check = check_plan(cfg, X, problem)
-        ok = plan.status.success and check.ok()
-        note = (f"; first control raised from {u0:.6g} to {U[0]:.6g} m/s^4 so that the ego can stop without "
-                f"reversing within the step" + ("" if check.ok() else f"; the projected plan: {check.message()}"))
+        note = (f"; first control raised from {u0:.6g} to {u1:.6g} m/s^4 so that the ego can stop without "
+                f"reversing within the step, then the braking plan"
+                + ("" if check.ok() else f" ({check.message()})"))
         status = dataclasses.replace(plan.status, max_slack=check.max_slack, max_violation=check.max_hard)
-        return Plan(X, U, status), ok, note
+        return Plan(X, U, status), plan.status.success and check.ok(), note
 
     def _mpc(self, problem: PlanningProblem, guess: Optional[Plan],
              t0: float) -> tuple[Optional[tuple[Plan, str]], str]:
