@@ -285,7 +285,7 @@ def init_wider_from_policy(model: PlanNetX, init: PlanNetX, source: str = "", no
             rows = torch.arange(1) if last else \
                 torch.cat([torch.arange(w_old), torch.randint(0, w_old, (w_new - w_old,))])
             weight = a.weight[rows]
-            if prev_map is not None:
+            if prev_map is not None and prev_count is not None:
                 weight = weight[:, prev_map] / prev_count[prev_map]
             bias = a.bias[rows].clone()
             if not last and w_new > w_old:
