@@ -199,6 +199,16 @@ def test_a_compress_round_prunes_the_previous_round_resumes_and_refuses_other_op
     out = capsys.readouterr().out
     assert _states(out) == ["done"] * 4 and "runs/pruned.pt: l1_structured, 1 stage(s) from runs/r0/best.pt" in out
 
+    # the same source bytes under another path are the same source; other bytes are not
+    (tmp_path / "runs/r0_copy.pt").write_bytes((tmp_path / "runs/r0/best.pt").read_bytes())
+    recipe["rounds"][1]["compress"]["checkpoint"] = "runs/r0_copy.pt"
+    moved = _write(tmp_path / "moved.yaml", recipe)
+    assert main(["recipe", moved, "--dry-run"]) == 0
+    assert "(made from runs/r0/best.pt, the same bytes)" in capsys.readouterr().out
+    (tmp_path / "runs/r0_copy.pt").write_bytes(b"other")
+    assert main(["recipe", moved, "--dry-run"]) == 2
+    assert "made from runs/r0/best.pt, the recipe asks runs/r0_copy.pt" in capsys.readouterr().err
+
     # another learning rate in the compression recipe: refused, the artefact untouched
     before = (tmp_path / "runs/pruned.pt").read_bytes()
     _write(tmp_path / "prune.yaml", _prune_recipe(lr=0.002))

@@ -31,7 +31,8 @@ export). Each step's output is checked against the step before anything runs (:f
 
 A compress round's "options" are its compression recipe's stage configs and its source checkpoint
 path, against the artefact's compression record (the ``recipe`` of each stage along
-``source_compression``, and the first stage's ``source_checkpoint``); it is ``resume`` while the
+``source_compression``, and the first stage's ``source_checkpoint``; another path holding the bytes
+of the record's ``source_sha256`` is the same source); it is ``resume`` while the
 artefact is missing and a stage's ``work_dir`` holds fine-tuning runs of that stage's options
 (``compress`` resumes them; runs of other options are a ``mismatch``). Whether such a run started from
 the same model is checked by ``compress`` itself (structured_prune: the start weights' hash), as the
@@ -61,6 +62,7 @@ import yaml
 from ..config import OcpConfig
 from . import dataset as ds
 from .aggregate import AggregateConfig
+from .artefact import file_sha256
 from .compress_recipe import CompressRecipe
 from .train import TrainConfig
 
@@ -444,8 +446,15 @@ def compress_status(crec: CompressRecipe, checkpoint: str, out: str | Path) -> S
                                       f"{crec.path} asks {want.get(key)!r}")
         if i > 0:
             rec = rec.get("source_compression")
-    if str(rec.get("source_checkpoint")) != checkpoint:
-        return Status("mismatch", f"{o}: made from {rec.get('source_checkpoint')}, the recipe asks {checkpoint}")
+    made = str(rec.get("source_checkpoint"))
+    if made != checkpoint:
+        # the same bytes under another path are the same source (a model whose shipped path now
+        # holds a newer one, named by its run folder); the record's source_sha256 says which bytes
+        sha = rec.get("source_sha256")
+        if not (sha and Path(checkpoint).exists() and file_sha256(checkpoint) == sha):
+            return Status("mismatch", f"{o}: made from {made}, the recipe asks {checkpoint}")
+        return Status("done", f"{o}: {crec.method}, {len(crec.stages)} stage(s) from {checkpoint} (made from "
+                              f"{made}, the same bytes)")
     if not Path(checkpoint).exists():
         return Status("done", f"{o}: {crec.method}, {len(crec.stages)} stage(s) from {checkpoint} (which is not "
                               "on disk now)")
