@@ -19,6 +19,9 @@ CFG = OcpConfig()
 def test_config_validation():
     with pytest.raises(ValueError, match="kinds"):
         AggregateConfig(kinds=("nope",))
+    # a training kind is accepted when named, and is not among the default (the suite's) kinds
+    assert AggregateConfig(kinds=("close_follow",)).kinds == ("close_follow",)
+    assert "close_follow" not in AggregateConfig().kinds
     with pytest.raises(ValueError, match="beta"):
         AggregateConfig(beta=1.5)
     with pytest.raises(ValueError, match="n_per_kind"):

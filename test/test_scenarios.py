@@ -23,7 +23,7 @@ from plannetx_ros.core.scenarios import (
     suite_counts,
     synthetic_suite,
 )
-from plannetx_ros.core.scenarios.synthetic import suite_accepts
+from plannetx_ros.core.scenarios.synthetic import TRAINING_KINDS, suite_accepts
 from plannetx_ros.core.sim import ClosedLoopSim
 
 
@@ -136,7 +136,7 @@ def test_builtin_generators_are_unchanged(kind):
     assert _digest(kind) == BUILTIN_DIGESTS[kind]
 
 
-@pytest.mark.parametrize("kind", EXTRA_KINDS)
+@pytest.mark.parametrize("kind", EXTRA_KINDS + TRAINING_KINDS)
 def test_benchmark_kinds_are_seeded_named_and_parseable(kind):
     a, b, c = make_scenario(kind, 3), make_scenario(kind, 3), make_scenario(kind, 4)
     assert a == b and a != c and a.name == f"{kind}_3" and a.kind == kind and a.description
@@ -162,6 +162,21 @@ def test_benchmark_kinds_have_their_features():
         assert co.cars[0].cut_out_time is not None and co.cars[0].lane == "ego"
         it = make_scenario("idm_traffic", seed)
         assert 2 <= len(it.cars) <= 4 and all(not c.recorded and c.lane == "ego" for c in it.cars)
+
+
+def test_close_follow_starts_inside_the_distance_behind_a_braking_lead_and_stays_out_of_the_suite():
+    cfg = OcpConfig()
+    outs = 0
+    for seed in range(30):
+        sc = make_scenario("close_follow", seed)
+        lead = sc.cars[0]
+        assert cfg.d_min <= lead.s0 < safety_distance(cfg, sc.ego_x0[1], lead.v0)
+        assert lead.v_des_schedule and lead.v_des_schedule[0][1] < lead.v0   # it brakes
+        outs += lead.cut_out_time is not None
+    assert 5 < outs < 25                                                      # about half leave the lane
+    assert "close_follow" not in ALL_KINDS and "close_follow" not in suite_counts(1540)
+    with pytest.raises(ValueError, match="close_follow"):
+        make_scenario("no_such_kind", 0)
 
 
 def test_stop_and_go_lead_stops_and_restarts():

@@ -43,7 +43,8 @@ log = logging.getLogger(__name__)
 
 @dataclasses.dataclass(frozen=True)
 class AggregateConfig:
-    """One aggregation pass. kinds: scenario kinds (``core.scenarios.ALL_KINDS`` names); n_per_kind;
+    """One aggregation pass. kinds: scenario kinds (``core.scenarios.ALL_KINDS`` or ``TRAINING_KINDS``
+    names; empty = ``ALL_KINDS``); n_per_kind;
     seed: first scenario seed (keep it away from the benchmark suite's seeds 0..n); beta in [0, 1]: the
     probability of applying the expert's control at a step; perturb: perturb the initial ego state;
     rng_seed: the mixture's and the perturbation's random stream; shard_size."""
@@ -59,8 +60,9 @@ class AggregateConfig:
     def __post_init__(self) -> None:
         from ..scenarios import synthetic
 
-        valid = getattr(synthetic, "ALL_KINDS", synthetic.SCENARIO_KINDS)
-        kinds = tuple(self.kinds) or tuple(valid)
+        default = synthetic.ALL_KINDS
+        valid = default + synthetic.TRAINING_KINDS
+        kinds = tuple(self.kinds) or tuple(default)
         bad = [k for k in kinds if k not in valid]
         if bad:
             raise ValueError(f"AggregateConfig.kinds: unknown {bad}; valid kinds: {', '.join(valid)}")

@@ -29,6 +29,14 @@ Benchmark kinds (``EXTRA_KINDS``):
 - ``idm_traffic``: a platoon of 2..4 IDM cars ahead in the ego lane (braking bound 3..4.5 m/s^2)
   whose head changes its desired speed to 0.4..1.2 x the ego's speed at 0.5..3 s.
 
+Training kinds (``TRAINING_KINDS``: for ``plannetx-ros aggregate --kinds``, not in the benchmark suite,
+so the suite's figures stay comparable):
+
+- ``close_follow``: recorded highway traffic's common start: the ego 0.35..0.85 x the safety
+  distance behind a lead (ego 6..28 m/s, lead -2..+1 m/s of it) that brakes to 0.3..0.9 x its speed
+  (up to 1.5..4 m/s^2) from 0..1.5 s, and with probability 1/2 leaves the lane at 1..4 s (then a
+  farther car leads with probability 1/2, else the road is free).
+
 Every generated scenario is checked to leave a collision avoidable: where a car enters the ego's path
 (start, cut-in, cut-out revealing a car) the ego, reacting one step t_d later with full jerk-limited
 braking, keeps >= ``AVOID_MARGIN_M`` to it (assuming the ego kept its start speed, the worst case under
@@ -55,6 +63,7 @@ SCENARIO_KINDS: tuple[str, ...] = ("braking", "speed_limit_down", "speed_limit_u
 EXTRA_KINDS: tuple[str, ...] = ("speed_limit_low", "cut_out", "stop_and_go", "close_start", "over_limit",
                                 "multi_cut_in", "idm_traffic")
 ALL_KINDS: tuple[str, ...] = SCENARIO_KINDS + EXTRA_KINDS
+TRAINING_KINDS: tuple[str, ...] = ("close_follow",)
 SUITE_SHARES: dict[str, float] = {k: 1.0 / len(ALL_KINDS) for k in ALL_KINDS}
 AVOID_MARGIN_M = 1.0  # m: the gap a reacting, fully braking ego keeps in every generated scenario
 
@@ -64,14 +73,15 @@ def _rng(kind: str, seed: int) -> np.random.Generator:
 
 
 def make_scenario(kind: str, seed: int = 0, cfg: Optional[OcpConfig] = None) -> Scenario:
-    """The scenario ``kind`` (one of ``ALL_KINDS``) for ``seed`` (int >= 0); deterministic."""
-    if kind not in ALL_KINDS:
-        raise ValueError(f"unknown scenario kind {kind!r}; valid kinds: {', '.join(ALL_KINDS)}")
+    """The scenario ``kind`` (one of ``ALL_KINDS`` or ``TRAINING_KINDS``) for ``seed`` (int >= 0);
+    deterministic."""
+    if kind not in ALL_KINDS + TRAINING_KINDS:
+        raise ValueError(f"unknown scenario kind {kind!r}; valid kinds: {', '.join(ALL_KINDS + TRAINING_KINDS)}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"scenario seed must be an int >= 0, got {seed!r}")
     cfg = cfg or OcpConfig()
     rng = _rng(kind, int(seed))
-    if kind in EXTRA_KINDS:
+    if kind in EXTRA_KINDS or kind in TRAINING_KINDS:
         return _make_extra(kind, int(seed), rng, cfg)
     duration = float(np.round(rng.uniform(5.0, 8.0), 1))
     v_top = min(33.0, cfg.v_max)
@@ -127,14 +137,15 @@ def make_scenario(kind: str, seed: int = 0, cfg: Optional[OcpConfig] = None) -> 
 
 def parse_scenario(name: str, seed: Optional[int] = None, cfg: Optional[OcpConfig] = None) -> Scenario:
     """``"braking"`` (with ``seed``, default 0) or ``"braking_3"`` (seed in the name) -> Scenario."""
-    if name in ALL_KINDS:
+    kinds = ALL_KINDS + TRAINING_KINDS
+    if name in kinds:
         return make_scenario(name, 0 if seed is None else seed, cfg)
     kind, _, tail = name.rpartition("_")
-    if kind in ALL_KINDS and tail.isdigit():
+    if kind in kinds and tail.isdigit():
         if seed is not None and seed != int(tail):
             raise ValueError(f"scenario {name!r} names seed {tail} but seed={seed} was given")
         return make_scenario(kind, int(tail), cfg)
-    raise ValueError(f"unknown scenario {name!r}; valid: {', '.join(ALL_KINDS)} (optionally '_<seed>')")
+    raise ValueError(f"unknown scenario {name!r}; valid: {', '.join(kinds)} (optionally '_<seed>')")
 
 
 def builtin_suite(n_per_kind: int = 1, seed: int = 0, cfg: Optional[OcpConfig] = None) -> list[Scenario]:
@@ -208,7 +219,8 @@ def _constant_track(s0: float, v: float, t_end: float, t_lane: Optional[float], 
 
 
 def _make_extra(kind: str, seed: int, rng: np.random.Generator, cfg: OcpConfig) -> Scenario:
-    """The benchmark kinds (``EXTRA_KINDS``; parameter ranges in the module docstring)."""
+    """The benchmark kinds (``EXTRA_KINDS``) and the training kinds (``TRAINING_KINDS``; parameter ranges
+    in the module docstring)."""
     duration = float(np.round(rng.uniform(5.0, 8.0), 1))
     v_top = min(33.0, cfg.v_max)
     b_max = min(4.5, -cfg.a_min)
@@ -348,6 +360,36 @@ def _make_extra(kind: str, seed: int, rng: np.random.Generator, cfg: OcpConfig) 
                      for i, (sc, vc, idm) in enumerate(cars_l))
         limit = SpeedLimit(v_top, v_top)
         desc = f"platoon of {n_cars} IDM cars; the head's desired speed becomes {v_new:.1f} m/s at t={t_ch:.1f} s"
+        x0 = (0.0, float(v0), 0.0, 0.0)
+    elif kind == "close_follow":
+        while True:
+            v0 = rng.uniform(6.0, 28.0)
+            v_l = max(3.0, v0 + rng.uniform(-2.0, 1.0))
+            need = float(max((v0 * v0 - v_l * v_l) / (2.0 * cfg.a_brake) + v0 * cfg.t_brake, d_min))
+            gap = need * rng.uniform(0.35, 0.85)
+            b = rng.uniform(1.5, 4.0)
+            # the lead's braking is known only as it happens: the ego reacts one step later, from its start speed
+            if gap >= d_min and _braking_margin(cfg, gap, v0, v_l, a_other=-b) >= AVOID_MARGIN_M:
+                break
+        t_b = rng.uniform(0.0, 1.5)
+        v_to = v_l * rng.uniform(0.3, 0.9)
+        t_out = rng.uniform(1.0, 4.0) if rng.uniform() < 0.5 else None
+        lead = TrafficCar("lead", s0=gap, v0=v_l, idm=IdmParams(v_des=v_l, b_max=b), cut_out_time=t_out,
+                          v_des_schedule=((t_b, float(v_to)),), obeys_speed_limit=False)
+        cars = (lead,)
+        far_txt = ""
+        if t_out is not None and rng.uniform() < 0.5:
+            v_f = rng.uniform(0.6, 1.0) * v0
+            s_f = gap + rng.uniform(30.0, 70.0)
+            gap_at_out = s_f + (v_f - v0) * t_out  # the ego kept v0: the worst case
+            if gap_at_out > 0 and _braking_margin(cfg, gap_at_out, v0, v_f) >= AVOID_MARGIN_M:
+                cars += (TrafficCar("far", s0=s_f, v0=v_f, idm=IdmParams(v_des=v_f, b_max=b_max),
+                                    obeys_speed_limit=False),)
+                far_txt = f", then a car at {v_f:.1f} m/s {s_f:.0f} m ahead leads"
+        limit = SpeedLimit(v_top, v_top)
+        desc = (f"starts {gap:.1f} m (< safety distance {need:.1f} m) behind a lead at {v_l:.1f} m/s that brakes "
+                f"to {v_to:.1f} m/s (<= {b:.1f} m/s^2) from t={t_b:.1f} s"
+                + (f" and leaves the lane at t={t_out:.1f} s{far_txt}" if t_out is not None else ""))
         x0 = (0.0, float(v0), 0.0, 0.0)
     else:  # pragma: no cover - make_scenario validated the kind
         raise ValueError(f"unknown scenario kind {kind!r}")
