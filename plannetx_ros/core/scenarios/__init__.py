@@ -22,5 +22,5 @@ from .synthetic import (
 )
 
 __all__ = ["LANES", "RecordedTrack", "IdmParams", "idm_acceleration", "SCENARIO_KINDS", "ALL_KINDS", "EXTRA_KINDS",
-           "SUITE_SHARES", "TRAINING_KINDS", "Scenario", "TrafficCar", "builtin_suite", "make_scenario", "parse_scenario", "suite_counts",
-           "synthetic_suite", "load_commonroad"]
+           "SUITE_SHARES", "TRAINING_KINDS", "Scenario", "TrafficCar", "builtin_suite", "make_scenario",
+           "parse_scenario", "suite_counts", "synthetic_suite", "load_commonroad"]

@@ -373,15 +373,15 @@ def _make_extra(kind: str, seed: int, rng: np.random.Generator, cfg: OcpConfig) 
                 break
         t_b = rng.uniform(0.0, 1.5)
         v_to = v_l * rng.uniform(0.3, 0.9)
-        t_out = rng.uniform(1.0, 4.0) if rng.uniform() < 0.5 else None
-        lead = TrafficCar("lead", s0=gap, v0=v_l, idm=IdmParams(v_des=v_l, b_max=b), cut_out_time=t_out,
+        t_leave: Optional[float] = float(rng.uniform(1.0, 4.0)) if rng.uniform() < 0.5 else None
+        lead = TrafficCar("lead", s0=gap, v0=v_l, idm=IdmParams(v_des=v_l, b_max=b), cut_out_time=t_leave,
                           v_des_schedule=((t_b, float(v_to)),), obeys_speed_limit=False)
         cars = (lead,)
         far_txt = ""
-        if t_out is not None and rng.uniform() < 0.5:
+        if t_leave is not None and rng.uniform() < 0.5:
             v_f = rng.uniform(0.6, 1.0) * v0
             s_f = gap + rng.uniform(30.0, 70.0)
-            gap_at_out = s_f + (v_f - v0) * t_out  # the ego kept v0: the worst case
+            gap_at_out = s_f + (v_f - v0) * t_leave  # the ego kept v0: the worst case
             if gap_at_out > 0 and _braking_margin(cfg, gap_at_out, v0, v_f) >= AVOID_MARGIN_M:
                 cars += (TrafficCar("far", s0=s_f, v0=v_f, idm=IdmParams(v_des=v_f, b_max=b_max),
                                     obeys_speed_limit=False),)
@@ -389,7 +389,7 @@ def _make_extra(kind: str, seed: int, rng: np.random.Generator, cfg: OcpConfig) 
         limit = SpeedLimit(v_top, v_top)
         desc = (f"starts {gap:.1f} m (< safety distance {need:.1f} m) behind a lead at {v_l:.1f} m/s that brakes "
                 f"to {v_to:.1f} m/s (<= {b:.1f} m/s^2) from t={t_b:.1f} s"
-                + (f" and leaves the lane at t={t_out:.1f} s{far_txt}" if t_out is not None else ""))
+                + (f" and leaves the lane at t={t_leave:.1f} s{far_txt}" if t_leave is not None else ""))
         x0 = (0.0, float(v0), 0.0, 0.0)
     else:  # pragma: no cover - make_scenario validated the kind
         raise ValueError(f"unknown scenario kind {kind!r}")
