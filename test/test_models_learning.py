@@ -361,7 +361,7 @@ def test_a_widened_policy_plans_like_the_narrow_one(tiny):
             Xb, Ub = wide.eval()(x0, P)
         np.testing.assert_allclose(Ub.numpy(), Ua.numpy(), rtol=0, atol=tol * float(Ua.abs().max()))
         if noise:   # no copy equals the unit it was copied from
-            new, old = wide.policy[0].weight[24:], src.policy[0].weight
+            new, old = wide.policy[0].weight[24:].detach(), src.policy[0].weight.detach()
             assert float((new[:, None, :] - old[None]).abs().amax(dim=2).min()) > 0
     with pytest.raises(ValueError, match="only the width may grow"):
         init_wider_from_policy(PlanNetX(CFG, 40, 2, lookahead=(1, 5)), src, "test")

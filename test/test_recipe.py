@@ -266,12 +266,12 @@ def test_compress_round_bad_input_is_one_line(tmp_path, monkeypatch, capsys):
 
 
 def test_the_shipped_pruned_recipe_chains_its_rounds(monkeypatch):
-    """configs/train/plannetx_pruned.yaml: pruning of the shipped plannetx, then DAgger rounds, each
+    """configs/train/plannetx_pruned.yaml: pruning of plannetx's round 13, then DAgger rounds, each
     aggregating with and compressing the previous round's artefact; the last one is exported."""
     monkeypatch.chdir(ROOT)
     steps = Recipe.from_yaml("configs/train/plannetx_pruned.yaml").steps
     comps = [s for s in steps if s.kind == "compress"]
-    assert comps[0].options["checkpoint"] == "plannetx_ros/models/plannetx.pt" and len(comps) >= 2
+    assert comps[0].options["checkpoint"] == "runs/plannetx_dagger13/best.pt" and len(comps) >= 2
     assert all(s.options["method"] == "l1_structured" for s in comps)
     for prev, nxt in zip(comps, comps[1:]):
         assert nxt.options["checkpoint"] == prev.out

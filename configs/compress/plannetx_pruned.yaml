@@ -1,5 +1,5 @@
-# The first two stages of the shipped plannetx_pruned: l1-structured pruning of the shipped PlanNetX
-# (plannetx_ros/models/plannetx.pt, round 13 of configs/train/plannetx.yaml) to 90 % of its policy
+# The first two stages of the shipped plannetx_pruned: l1-structured pruning of PlanNetX's round 13
+# (runs/plannetx_dagger13/best.pt, width 256) to 90 % of its policy
 # parameters removed (core/learning/structured_prune.py), run by one command, each step's fine-tuning
 # core/learning/train.py's loop in a resumable run folder under work_dir:
 #   1. 4 pruning steps (widths 188, 138, 101, 74) on sampled data of the paper's distribution, with
@@ -9,10 +9,10 @@
 #      with the parent's loss (gamma, row term), loss-proportional sampling and a weight average, model
 #      selection on the states the parent visits (val_pol), the widened and the paper's distribution
 #      (3 epochs).
-# Stages 3-6, DAgger rounds of the pruned model itself, are configs/compress/plannetx_pruned_ft{,2,3,4}.yaml;
+# Stages 3-7, DAgger rounds of the pruned model itself, are configs/compress/plannetx_pruned_ft{,2,3,4,5}.yaml;
 # configs/train/plannetx_pruned.yaml runs the whole derivation (data, this file's round `prune`, the
 # rounds, the export): `plannetx-ros recipe configs/train/plannetx_pruned.yaml`. This file alone:
-#   plannetx-ros compress configs/compress/plannetx_pruned.yaml plannetx_ros/models/plannetx.pt \
+#   plannetx-ros compress configs/compress/plannetx_pruned.yaml runs/plannetx_dagger13/best.pt \
 #       runs/compress/plannetx_pruned_r13.pt
 method: l1_structured
 prune:

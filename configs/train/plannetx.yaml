@@ -404,4 +404,36 @@ rounds:
       sampling: loss
       sampling_mix: 0.3
       drop_box_breaking: true
+  - name: round14     # round 13's model on its own states, the same kinds and counts; the policy widened
+    # from 256 to 384 units per layer (function-preserving: TrainConfig.init_from of a narrower PlanNetX,
+    # train.init_wider_from_policy), the rest as round 13. The run folder keeps the name it was made under.
+    aggregate:
+      - {out: data/dagger/d13_pol, policy: plannetx, checkpoint: runs/plannetx_dagger13/best.pt,
+         n_per_kind: 100, seed: 2600000, beta: 0, rng_seed: 26, workers: 2}
+      - {out: data/dagger/d13_hard, policy: plannetx, checkpoint: runs/plannetx_dagger13/best.pt,
+         kinds: "close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low,speed_limit_down",
+         n_per_kind: 150, seed: 2700000, beta: 0, rng_seed: 27, workers: 2}
+    train:
+      init_from: runs/plannetx_dagger13/best.pt
+      model: plannetx
+      train_data: data/dagger/d13_hard,data/dagger/d13_pol,data/dagger/d12_hard,data/dagger/d12_pol,data/dagger/d11_hard,data/dagger/d11_pol,data/dagger/d10_hard,data/dagger/d10_pol,data/dagger/d9_hard,data/dagger/d9_pol,data/dagger/d7_hard,data/dagger/d7_pol,data/dagger/d6_hard,data/dagger/d6_pol,data/dagger/d5_hard,data/dagger/d5_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train,data/paper/train
+      val_data: data/paper/val,data/wide/val,data/dagger/val_pol
+      test_data: data/wide/test
+      out: runs/exp_w384
+      width: 384
+      depth: 3
+      lookahead: [1, 2, 3, 4, 6, 8, 10, 13, 16, 20, 25, 30]
+      project: true
+      lr: 0.0001
+      lr_final_factor: 0.06
+      batch_size: 256
+      epochs: 2
+      w_violation: 1.0
+      seed: 14
+      gamma: 0.8
+      threads: 2
+      ema: 0.999
+      sampling: loss
+      sampling_mix: 0.3
+      drop_box_breaking: true
 export: plannetx_ros/models/plannetx.pt

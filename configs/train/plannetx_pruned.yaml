@@ -5,9 +5,10 @@
 #   .venv/bin/plannetx-ros recipe configs/train/plannetx_pruned.yaml --dry-run     # the steps and their state
 #   .venv/bin/plannetx-ros recipe configs/train/plannetx_pruned.yaml --overwrite   # run them
 #
-# Its source is the shipped plannetx_ros/models/plannetx.pt (round 13 of configs/train/plannetx.yaml,
-# SHA-256 2be77597...), whose data it fine-tunes on (`requires`: the datasets and aggregations of that
-# recipe, not its export). Each round is one `plannetx-ros compress` run of a recipe in configs/compress/
+# Its source is round 13 of configs/train/plannetx.yaml, runs/plannetx_dagger13/best.pt (SHA-256
+# 2be77597..., width 256; it was the shipped plannetx_ros/models/plannetx.pt when it was pruned, and the
+# artefacts' records name that path: the same bytes), whose data it fine-tunes on (`requires`: the
+# datasets and aggregations of that recipe, not its export). Each round is one `plannetx-ros compress` run of a recipe in configs/compress/
 # (their headers say what each does):
 #   prune      configs/compress/plannetx_pruned.yaml: 4 pruning steps on sampled paper-distribution data,
 #              then 3 epochs on all the data of the parent's last round;
@@ -24,7 +25,7 @@ datasets:
   - {out: data/compress_ft, splits: train, train: 100000, seed: 7, overspeed: true}
 rounds:
   - name: prune       # stages 1 and 2: pruning on sampled data, then the parent's data
-    compress: {recipe: configs/compress/plannetx_pruned.yaml, checkpoint: plannetx_ros/models/plannetx.pt,
+    compress: {recipe: configs/compress/plannetx_pruned.yaml, checkpoint: runs/plannetx_dagger13/best.pt,
                out: runs/compress/plannetx_pruned_r13.pt}
   - name: dagger1     # the pruned model on its own states
     aggregate:
@@ -44,14 +45,9 @@ rounds:
          n_per_kind: 150, seed: 3100000, beta: 0, rng_seed: 31, workers: 2}
     compress: {recipe: configs/compress/plannetx_pruned_ft2.yaml, checkpoint: runs/compress/plannetx_pruned_r13_ft.pt,
                out: runs/compress/plannetx_pruned_r13_ft2.pt}
-  - name: dagger3     # dagger2's model on its own states; plannetx's round-14 aggregation joins the data
+  - name: dagger3     # dagger2's model on its own states; plannetx's round-14 aggregation (d13_*, a step of
+    # configs/train/plannetx.yaml, which this recipe requires) joins the data
     aggregate:
-      # round 14 of plannetx.yaml (not taken there): the shipped plannetx's own states once more
-      - {out: data/dagger/d13_pol, policy: plannetx, checkpoint: runs/plannetx_dagger13/best.pt,
-         n_per_kind: 100, seed: 2600000, beta: 0, rng_seed: 26, workers: 2}
-      - {out: data/dagger/d13_hard, policy: plannetx, checkpoint: runs/plannetx_dagger13/best.pt,
-         kinds: "close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low,speed_limit_down",
-         n_per_kind: 150, seed: 2700000, beta: 0, rng_seed: 27, workers: 2}
       - {out: data/dagger/dpr13c_pol, policy: plannetx, checkpoint: runs/compress/plannetx_pruned_r13_ft2.pt,
          n_per_kind: 100, seed: 3200000, beta: 0, rng_seed: 32, workers: 2}
       - {out: data/dagger/dpr13c_hard, policy: plannetx, checkpoint: runs/compress/plannetx_pruned_r13_ft2.pt,
