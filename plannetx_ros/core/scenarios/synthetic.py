@@ -55,6 +55,7 @@ from typing import Optional
 import numpy as np
 
 from ..config import OcpConfig
+from ..constraints import safety_distance
 from ..types import SpeedLimit
 from .idm import IdmParams
 from .scenario import RecordedTrack, Scenario, TrafficCar
@@ -280,7 +281,7 @@ def _make_extra(kind: str, seed: int, rng: np.random.Generator, cfg: OcpConfig) 
         while True:
             v0 = rng.uniform(10.0, 28.0)
             v_l = max(3.0, v0 + rng.uniform(-2.0, 2.0))
-            need = float(max((v0 * v0 - v_l * v_l) / (2.0 * cfg.a_brake) + v0 * cfg.t_brake, d_min))
+            need = safety_distance(cfg, v0, v_l)
             gap = need * rng.uniform(0.4, 0.85)
             if gap >= d_min and _braking_margin(cfg, gap, v0, v_l) >= AVOID_MARGIN_M:
                 break
@@ -365,7 +366,7 @@ def _make_extra(kind: str, seed: int, rng: np.random.Generator, cfg: OcpConfig) 
         while True:
             v0 = rng.uniform(6.0, 28.0)
             v_l = max(3.0, v0 + rng.uniform(-2.0, 1.0))
-            need = float(max((v0 * v0 - v_l * v_l) / (2.0 * cfg.a_brake) + v0 * cfg.t_brake, d_min))
+            need = safety_distance(cfg, v0, v_l)
             gap = need * rng.uniform(0.35, 0.85)
             b = rng.uniform(1.5, 4.0)
             # the lead's braking is known only as it happens: the ego reacts one step later, from its start speed
