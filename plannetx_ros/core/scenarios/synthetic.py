@@ -211,6 +211,24 @@ def suite_accepts(sc: Scenario, cfg: Optional[OcpConfig] = None) -> bool:
     return True
 
 
+def _start_inside(cfg: OcpConfig, rng: np.random.Generator, v_range: tuple[float, float],
+                  dv_range: tuple[float, float], frac_range: tuple[float, float],
+                  brake: Optional[tuple[float, float]] = None) -> tuple[float, float, float, float, float]:
+    """A start inside the safety distance that a reacting ego survives: ego speed v0 [m/s] uniform in
+    ``v_range``, lead speed v0 + uniform ``dv_range`` (>= 3 m/s), gap = uniform ``frac_range`` x the
+    safety distance (>= d_min), with ``brake``: the lead's braking b [m/s^2] uniform in it, which the
+    ego learns of one step later (``_braking_margin`` with the lead at -b), else b = 0; redrawn until
+    the margin is >= ``AVOID_MARGIN_M``. Returns (v0, v_lead, safety distance, gap, b)."""
+    while True:
+        v0 = rng.uniform(*v_range)
+        v_l = max(3.0, v0 + rng.uniform(*dv_range))
+        need = safety_distance(cfg, v0, v_l)
+        gap = need * rng.uniform(*frac_range)
+        b = rng.uniform(*brake) if brake is not None else 0.0
+        if gap >= cfg.d_min and _braking_margin(cfg, gap, v0, v_l, a_other=-b) >= AVOID_MARGIN_M:
+            return float(v0), float(v_l), float(need), float(gap), float(b)
+
+
 def _constant_track(s0: float, v: float, t_end: float, t_lane: Optional[float], into_lane: bool) -> RecordedTrack:
     """A recorded constant-speed track sampled every 0.1 s over [0, t_end]; in the ego lane from
     ``t_lane`` on (``into_lane``) or never."""
@@ -278,13 +296,7 @@ def _make_extra(kind: str, seed: int, rng: np.random.Generator, cfg: OcpConfig) 
         desc = f"lead at {v_l:.1f} m/s stops (<= {b:.1f} m/s^2) from t={t_b:.1f} s, restarts at t={t_go:.1f} s"
         x0 = (0.0, float(v0), 0.0, 0.0)
     elif kind == "close_start":
-        while True:
-            v0 = rng.uniform(10.0, 28.0)
-            v_l = max(3.0, v0 + rng.uniform(-2.0, 2.0))
-            need = safety_distance(cfg, v0, v_l)
-            gap = need * rng.uniform(0.4, 0.85)
-            if gap >= d_min and _braking_margin(cfg, gap, v0, v_l) >= AVOID_MARGIN_M:
-                break
+        v0, v_l, need, gap, _ = _start_inside(cfg, rng, (10.0, 28.0), (-2.0, 2.0), (0.4, 0.85))
         cars = (TrafficCar("lead", s0=gap, v0=v_l, idm=IdmParams(v_des=v_l, b_max=b_max), obeys_speed_limit=False),)
         limit = SpeedLimit(v_top, v_top)
         desc = f"starts {gap:.1f} m (< safety distance {need:.1f} m) behind a lead at {v_l:.1f} m/s"
@@ -363,15 +375,7 @@ def _make_extra(kind: str, seed: int, rng: np.random.Generator, cfg: OcpConfig) 
         desc = f"platoon of {n_cars} IDM cars; the head's desired speed becomes {v_new:.1f} m/s at t={t_ch:.1f} s"
         x0 = (0.0, float(v0), 0.0, 0.0)
     elif kind == "close_follow":
-        while True:
-            v0 = rng.uniform(6.0, 28.0)
-            v_l = max(3.0, v0 + rng.uniform(-2.0, 1.0))
-            need = safety_distance(cfg, v0, v_l)
-            gap = need * rng.uniform(0.35, 0.85)
-            b = rng.uniform(1.5, 4.0)
-            # the lead's braking is known only as it happens: the ego reacts one step later, from its start speed
-            if gap >= d_min and _braking_margin(cfg, gap, v0, v_l, a_other=-b) >= AVOID_MARGIN_M:
-                break
+        v0, v_l, need, gap, b = _start_inside(cfg, rng, (6.0, 28.0), (-2.0, 1.0), (0.35, 0.85), brake=(1.5, 4.0))
         t_b = rng.uniform(0.0, 1.5)
         v_to = v_l * rng.uniform(0.3, 0.9)
         t_leave: Optional[float] = float(rng.uniform(1.0, 4.0)) if rng.uniform() < 0.5 else None
