@@ -60,9 +60,8 @@ class AggregateConfig:
     def __post_init__(self) -> None:
         from ..scenarios import synthetic
 
-        default = synthetic.ALL_KINDS
-        valid = default + synthetic.TRAINING_KINDS
-        kinds = tuple(self.kinds) or tuple(default)
+        valid = synthetic.GENERATED_KINDS
+        kinds = tuple(self.kinds) or tuple(synthetic.ALL_KINDS)
         bad = [k for k in kinds if k not in valid]
         if bad:
             raise ValueError(f"AggregateConfig.kinds: unknown {bad}; valid kinds: {', '.join(valid)}")

@@ -129,6 +129,7 @@ class SafePlanner:
         self.name = chain.name
         self.learned = LearnedPlanner(cfg, chain.model, checkpoint=chain.checkpoint, engine=chain.engine)
         self.mpc = MpcPlanner(cfg)
+        self._box = box_limits(cfg.a_min, cfg.a_max, cfg.j_min, cfg.j_max)   # the stop bound's a, j boxes
         self._worker = _MpcWorker(self.mpc) if chain.budget_s > 0 else None
         self.stage_counts = {s: 0 for s in STAGES}
 
@@ -175,7 +176,7 @@ class SafePlanner:
         u0 = float(plan.controls[0])
         if stop_margin(x0, u0, cfg.t_d, cfg.j_max) >= 0.0:
             return plan, plan.status.success, ""
-        u1 = project_control(u0, x0, cfg.t_d, *box_limits(cfg.a_min, cfg.a_max, cfg.j_min, cfg.j_max), first=True)
+        u1 = project_control(u0, x0, cfg.t_d, *self._box, first=True)
         Xb, Ub = braking_plan(cfg, step(x0, u1, cfg.t_d))
         n = cfg.horizon
         X, U = np.vstack([x0[None], Xb[:n]]), np.concatenate([[u1], Ub[:n - 1]])

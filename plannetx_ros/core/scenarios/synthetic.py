@@ -65,6 +65,7 @@ EXTRA_KINDS: tuple[str, ...] = ("speed_limit_low", "cut_out", "stop_and_go", "cl
                                 "multi_cut_in", "idm_traffic")
 ALL_KINDS: tuple[str, ...] = SCENARIO_KINDS + EXTRA_KINDS
 TRAINING_KINDS: tuple[str, ...] = ("close_follow",)
+GENERATED_KINDS: tuple[str, ...] = ALL_KINDS + TRAINING_KINDS  # what make_scenario draws
 SUITE_SHARES: dict[str, float] = {k: 1.0 / len(ALL_KINDS) for k in ALL_KINDS}
 AVOID_MARGIN_M = 1.0  # m: the gap a reacting, fully braking ego keeps in every generated scenario
 
@@ -76,8 +77,8 @@ def _rng(kind: str, seed: int) -> np.random.Generator:
 def make_scenario(kind: str, seed: int = 0, cfg: Optional[OcpConfig] = None) -> Scenario:
     """The scenario ``kind`` (one of ``ALL_KINDS`` or ``TRAINING_KINDS``) for ``seed`` (int >= 0);
     deterministic."""
-    if kind not in ALL_KINDS + TRAINING_KINDS:
-        raise ValueError(f"unknown scenario kind {kind!r}; valid kinds: {', '.join(ALL_KINDS + TRAINING_KINDS)}")
+    if kind not in GENERATED_KINDS:
+        raise ValueError(f"unknown scenario kind {kind!r}; valid kinds: {', '.join(GENERATED_KINDS)}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"scenario seed must be an int >= 0, got {seed!r}")
     cfg = cfg or OcpConfig()
@@ -138,7 +139,7 @@ def make_scenario(kind: str, seed: int = 0, cfg: Optional[OcpConfig] = None) -> 
 
 def parse_scenario(name: str, seed: Optional[int] = None, cfg: Optional[OcpConfig] = None) -> Scenario:
     """``"braking"`` (with ``seed``, default 0) or ``"braking_3"`` (seed in the name) -> Scenario."""
-    kinds = ALL_KINDS + TRAINING_KINDS
+    kinds = GENERATED_KINDS
     if name in kinds:
         return make_scenario(name, 0 if seed is None else seed, cfg)
     kind, _, tail = name.rpartition("_")
