@@ -21,8 +21,8 @@ each set. Every warm-started plan is compared with the cold one (objective, stat
 is global, a start may change iterations and time only.
 
 The chain's own overhead on the first ``--timed`` problems: on accepted plans the chain less the bare
-learned planner; on MPC calls the chain with its worker thread (default budget) less the chain running
-the MPC inline (budget 0).
+learned planner; on MPC calls the chain with its default budget (the MPC's time limit checked in C
+before each convex solve) less the chain without a budget (budget 0).
 
 ``--chain-timing K``: also the benchmark's timing pass (``core.evaluation.runner.timing_pass``, the one
 ``plannetx-ros benchmark`` runs: K closed-loop problems of the MPC, min over 20 repetitions) for
@@ -160,14 +160,14 @@ def chain_overhead(accepted: list[PlanningProblem], rejected: list[PlanningProbl
                    reps: int) -> dict[str, Any]:
     """What the chain adds to its stages [ms, min over ``reps``]: on problems whose learned plan is
     accepted, the chain (default budget) less the bare learned planner; on problems it hands the MPC,
-    the chain with the MPC on its worker thread (budget 0.1 s) less the chain running it inline
-    (budget 0: the thread hand-off)."""
-    threaded = make_planner("plannetx_safe", cfg)
-    inline = make_planner("plannetx_safe", cfg, budget_s=0.0)
-    acc = [_min_time(partial(threaded.plan, p), reps) - _min_time(partial(learned.plan, p), reps) for p in accepted]
-    rej = [_min_time(partial(threaded.plan, p), reps) - _min_time(partial(inline.plan, p), reps) for p in rejected]
+    the chain with its default budget (0.1 s: the MPC's time limit) less the chain without one
+    (budget 0: what enforcing the budget costs)."""
+    budgeted = make_planner("plannetx_safe", cfg)
+    unlimited = make_planner("plannetx_safe", cfg, budget_s=0.0)
+    acc = [_min_time(partial(budgeted.plan, p), reps) - _min_time(partial(learned.plan, p), reps) for p in accepted]
+    rej = [_min_time(partial(budgeted.plan, p), reps) - _min_time(partial(unlimited.plan, p), reps) for p in rejected]
     return {"accepted_chain_minus_learned_ms": _stats(np.asarray(acc) * 1e3),
-            "rejected_thread_minus_inline_ms": _stats(np.asarray(rej) * 1e3)}
+            "rejected_budget_minus_unlimited_ms": _stats(np.asarray(rej) * 1e3)}
 
 
 def _stats(v: Any) -> dict[str, Optional[float]]:
@@ -271,9 +271,9 @@ def _print(res: dict[str, Any]) -> None:
         print(f"  {name}: largest difference to the cold plan {r['max_difference_to_cold']}")
     if "chain_overhead" in res:
         o = res["chain_overhead"]
-        a, r = o["accepted_chain_minus_learned_ms"], o["rejected_thread_minus_inline_ms"]
+        a, r = o["accepted_chain_minus_learned_ms"], o["rejected_budget_minus_unlimited_ms"]
         print(f"chain overhead: accepted plan (chain - plannetx) median {a['median']:.3f} ms, p95 {a['p95']:.3f} ms; "
-              f"MPC call (worker thread - inline) median {r['median']:.3f} ms, p95 {r['p95']:.3f} ms")
+              f"MPC call (budget - no budget) median {r['median']:.3f} ms, p95 {r['p95']:.3f} ms")
     if "chain_timing" in res:
         for k, v in res["chain_timing"].items():
             pt = v["planning"]

@@ -189,7 +189,7 @@ class _FailingMpc:
     name = "mpc"
     last_start = "cold"
 
-    def plan(self, problem, guess=None):
+    def plan(self, problem, guess=None, time_limit_s=None):
         X, U = braking_plan(CFG, problem.x0)
         from plannetx_ros.core.types import Plan, PlanStatus
         return Plan(X, U, PlanStatus("mpc", False, "fallback", 0.0, fallback_used=True,
@@ -199,18 +199,9 @@ class _FailingMpc:
         pass
 
 
-class _SlowMpc(_FailingMpc):
-    def plan(self, problem, guess=None):
-        import time
-        time.sleep(0.3)
-        return super().plan(problem, guess)
-
-
 def make_broken_mpc_chain(real, mpc=None, budget_s=0.0):
     chain = make_planner("plannetx_safe", CFG, budget_s=budget_s)
     chain.learned = _Fixed(real, "violate")
-    if budget_s > 0:
-        chain._worker._mpc = mpc or _FailingMpc()
     chain.mpc = mpc or _FailingMpc()
     return chain
 
@@ -244,18 +235,64 @@ def test_chain_mpc_stage_never_reverses_within_the_step():
 
 
 def test_chain_budget_gives_braking_plan_in_time():
+    """A budget the MPC cannot meet gives the braking plan, says so, and the next call with time
+    left plans with the MPC again (nothing is left running); a generous budget changes nothing."""
     _need_shipped()
-    import time
+    p = PlanningProblem([0.0, 25.0, 0.0, 0.0], predict_lead(80.0, 15.0, -1.0, N, CFG.t_d, CFG.t_acc),
+                        (25.0, 10.0, 120.0))
+    tight = make_planner("plannetx_safe", CFG, budget_s=1e-9)
+    tight.learned = _Fixed(tight.learned, "violate")
+    plan = tight.plan(p)
+    st = plan.status
+    assert st.solver_status == "braking" and not st.success and st.fallback_used
+    assert "within the budget of 1e-06 ms" in st.message, st.message
+    np.testing.assert_allclose(plan.states, braking_plan(CFG, p.x0)[0])
+    free = make_planner("plannetx_safe", CFG, budget_s=10.0)
+    inline = make_planner("plannetx_safe", CFG, budget_s=0.0)
+    for chain in (free, inline):
+        chain.learned = _Fixed(chain.learned, "violate")
+    a, b = free.plan(p), inline.plan(p)
+    assert a.status.solver_status == b.status.solver_status == "mpc_optimal"
+    np.testing.assert_array_equal(a.controls, b.controls)
+    assert tight.stage_counts == {"network": 0, "mpc": 0, "braking": 1}
 
-    real = make_planner("plannetx", CFG)
-    chain = make_broken_mpc_chain(real, _SlowMpc(), budget_s=0.05)
-    p = PlanningProblem([0.0, 20.0, 0.0, 0.0], predict_lead(60.0, 20.0, 0.0, N, CFG.t_d, CFG.t_acc))
-    t0 = time.perf_counter()
-    plan = chain.plan(p)
-    assert time.perf_counter() - t0 < 0.25
-    assert plan.status.solver_status == "braking" and "budget" in plan.status.message
-    again = chain.plan(p)                   # the slow solve is still running: stage 2 is skipped
-    assert again.status.solver_status == "braking" and "busy" in again.status.message
+
+@pytest.mark.parametrize("bnb", ["native", "python"])
+def test_mpc_time_limit(bnb):
+    """``MpcPlanner.plan(time_limit_s=...)``: checked before every convex solve, in C and in the Python
+    reference alike. A search cut short is the braking plan with ``solver_status="time_limit"``; one
+    that ends in time is the unlimited plan; the warm start of a cut-short plan is forgotten."""
+    p = PlanningProblem([0.0, 25.0, 0.0, 0.0], predict_lead(80.0, 15.0, -1.0, N, CFG.t_d, CFG.t_acc),
+                        (25.0, 10.0, 120.0))
+    ref = make_planner("mpc", CFG, bnb=bnb, warm_start=False).plan(p)
+    assert ref.status.convex_solves >= 3    # a search with several solves, so a limit can fall inside it
+    mpc = make_planner("mpc", CFG, bnb=bnb)
+    cut = mpc.plan(p, time_limit_s=1e-9)
+    st = cut.status
+    assert (st.solver_status, st.success, st.fallback_used, st.convex_solves) == ("time_limit", False, True, 0)
+    assert "no plan within the time limit of 1e-06 ms" in st.message
+    np.testing.assert_allclose(cut.states, braking_plan(CFG, p.x0)[0])
+    # the braking plan's stage 1 is no MPC solution: the next plan from there starts cold
+    nxt = PlanningProblem(cut.states[1], None, (25.0, 10.0, 120.0))
+    mpc.plan(nxt)
+    assert mpc.last_start == "cold"
+    for limit in (1e-5, 1e-4, 3e-4, 1e-3, 5.0):
+        mpc.reset()
+        got = mpc.plan(p, time_limit_s=limit).status
+        if got.solver_status == "time_limit":
+            assert 0 <= got.convex_solves < ref.status.convex_solves + 1 and got.fallback_used
+        else:
+            assert got.solver_status == ref.status.solver_status and got.convex_solves == ref.status.convex_solves
+            assert abs(got.objective - ref.status.objective) <= 1e-9 * max(1.0, abs(ref.status.objective))
+    assert got.solver_status == "optimal"          # 5 s is ample
+    timed = make_planner("mpc", CFG, bnb=bnb, time_limit_s=1e-9)   # the instance's default limit
+    assert timed.plan(p).status.solver_status == "time_limit"
+    assert timed.plan(p, time_limit_s=0.0).status.solver_status == "optimal"   # 0: none
+    for bad in (-1.0, math.nan, 11.0, True, "1"):
+        with pytest.raises(ValueError, match=r"time_limit_s must be a number in \[0, 10\] s"):
+            mpc.plan(p, time_limit_s=bad)
+        with pytest.raises(ValueError, match=r"time_limit_s must be a number in \[0, 10\] s"):
+            make_planner("mpc", CFG, time_limit_s=bad)
 
 
 def test_chain_never_accepts_a_broken_plan():

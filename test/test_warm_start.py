@@ -121,7 +121,7 @@ def test_guess_must_be_a_plan_of_the_horizon(learned):
 
 @pytest.mark.parametrize("budget_s", [0.0, 0.5])
 def test_chain_starts_its_mpc_from_the_learned_plan(learned, chain_problems, budget_s):
-    """Inline and on the worker thread: the MPC stage starts from the rejected learned plan when the
+    """Without and with a time budget: the MPC stage starts from the rejected learned plan when the
     MPC holds no shifted solution, says so, and returns the cold MPC's optimum."""
     chain = make_planner("plannetx_safe", CFG, budget_s=budget_s)
     cold = make_planner("mpc", CFG, warm_start=False)

@@ -15,9 +15,11 @@
  *        |a_N| <= zetaA
  * Rows with |b| >= 1e19 (or no lead) are absent.
  */
+#define _POSIX_C_SOURCE 199309L   /* clock_gettime (plx_bnb's time limit) under -std=c99 */
 #include <math.h>
 #include <stddef.h>
 #include <string.h>
+#include <time.h>
 
 #include "_ipm.h"
 #ifdef PLX_DEBUG
@@ -902,7 +904,14 @@ typedef struct {
     int n_slots, n_solves, fail_k;
     double iters;
     int guess;   /* warm0 holds a primal guess (controls only): a warm solve starts from them */
+    double deadline;   /* CLOCK_MONOTONIC seconds after which no further solve starts; 0: none */
 } bnb_t;
+
+static double monotonic_s(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
 
 static double *slot_at(const bnb_t *s, int i) { return s->slots + (size_t)i * s->sl; }
 #define SLOT_U(p) ((p) + META)
@@ -926,9 +935,11 @@ static void bnb_bounds(const bnb_t *s, int lo, int hi) {
     }
 }
 
-/* Solve R(lo, hi) into a new slot (warm: from the shifted previous solution); -1: no slot left. */
+/* Solve R(lo, hi) into a new slot (warm: from the shifted previous solution); -1: no slot left,
+ * -2: the time limit has passed (checked before the solve starts). */
 static int bnb_solve(bnb_t *s, int lo, int hi, int warm, const double *primal, double cutoff) {
     if (s->n_slots >= max_slots(s->o.N)) return -1;
+    if (s->deadline > 0.0 && monotonic_s() > s->deadline) return -2;
     const int N = s->o.N;
     int i = s->n_slots++;
     double *p = slot_at(s, i);
@@ -968,7 +979,7 @@ static int bnb_split(int rule, int k, int lo, int hi) {
  * The global optimum over the crossing stage K = 1..N+1 (MpcPlanner's branch-and-bound, see
  * mpc.py; plan-for-plan the same solves as its Python reference implementation).
  * ctx->lim = [v before, v relaxed, v after, s_change, kind]; ctx->opt = [bnb_rel_tol,
- * branching rule, s tolerance]; ctx->base the box bounds (N x 8) without speed limit rows.
+ * branching rule, s tolerance, time limit in s from this call's start (<= 0: none)]; ctx->base the box bounds (N x 8) without speed limit rows.
  * warm: 1 = ctx->U..ctx->L (contiguous) hold the previous MPC step's solution, shifted here by
  * one stage; k_prev: its crossing one stage earlier (0: none); 2 = ctx->U holds a primal
  * guess (N controls, e.g. a learned plan's; not shifted): the solves that would start from the
@@ -976,14 +987,17 @@ static int bnb_split(int rule, int k, int lo, int hi) {
  * crossing stage. root_cold: solve the root relaxation cold.
  * out = [found, best slot, K (-1: no change), convex solves, IPM iterations, proven (no range
  * solved only at a reduced penalty could be better), objective, parents reused, seeded].
- * Returns 0, or -1 if the slot pool ran out (cannot happen with plx_pool_size).
+ * Returns 0, -1 if the slot pool ran out (cannot happen with plx_pool_size), or -2 if the time
+ * limit passed before the search ended: it is checked before each convex solve (one solve is
+ * bounded by its iteration limit and retries), out then holds no plan (out[0] = 0) but the
+ * solves and iterations spent.
  */
 int plx_bnb(const plx_ctx *ctx, int N, int max_iter, int has_lead, int warm, int k_prev, int root_cold, int fail_k,
             double *out) {
     const double *opt = ctx->opt;
     bnb_t s = {ocp_from_ctx(ctx, N, max_iter, has_lead), ctx->base, ctx->lim, ctx->bnd, ctx->pool,
                (double *)ctx->pool + (size_t)N * (1 + NE + 2 * NR), slot_len(N), 0, 0, fail_k, 0.0,
-               warm == 2};
+               warm == 2, opt[3] > 0.0 ? monotonic_s() + opt[3] : 0.0};
     const double rel = opt[0], stol = opt[2];
     const int rule = (int)opt[1], kind = (int)s.lim[4];
     const double rho = s.o.scal[2];
@@ -1005,8 +1019,10 @@ int plx_bnb(const plx_ctx *ctx, int N, int max_iter, int has_lead, int warm, int
     for (int i = 0; i < 9; ++i) out[i] = 0.0;
     int best = -1, k_best = -1, reused = 0, seeded = 0, exact = 1;
     double best_obj = INFINITY;
+    int rc = 0;
     if (kind == 0) {
         best = bnb_solve(&s, 1, 1, have_warm, NULL, INFINITY);
+        if (best < 0) { rc = best; best = -1; goto done; }
         best_obj = slot_at(&s, best)[1];
     } else {
         const int cap = 2 * (N + 1) + 4;
@@ -1021,7 +1037,7 @@ int plx_bnb(const plx_ctx *ctx, int N, int max_iter, int has_lead, int warm, int
             /* after a plan that had to violate hard rows the root relaxation is slow and weak:
              * start from the previous crossing, warm, and bound the crossings on either side */
             int rk = bnb_solve(&s, k_prev, k_prev, 1, NULL, INFINITY);
-            if (rk < 0) return -1;
+            if (rk < 0) { rc = rk; goto done; }
             const double *mk = slot_at(&s, rk);
             if (slot_ok(mk) && mk[3] >= rho) {
                 best = rk; k_best = k_prev; best_obj = mk[1];
@@ -1051,7 +1067,7 @@ int plx_bnb(const plx_ctx *ctx, int N, int max_iter, int has_lead, int warm, int
                 /* a cold solve starts from the incumbent's controls (measured, IPM iterations per
                  * plan: default cold mean 20.7 -> 18.4, max 443 -> 141; overspeed cold p95 80 -> 69) */
                 r = bnb_solve(&s, lo, hi, ws, !ws && best >= 0 ? SLOT_U(slot_at(&s, best)) : NULL, best_obj - tl);
-                if (r < 0) return -1;
+                if (r < 0) { rc = r; goto done; }
                 if (slot_at(&s, r)[0] == 4.0) continue;   /* cut off */
             }
             const double *m = slot_at(&s, r);
@@ -1092,7 +1108,7 @@ int plx_bnb(const plx_ctx *ctx, int N, int max_iter, int has_lead, int warm, int
                 int ks = k, wss = 0;
                 if (k_prev > 0) { ks = k_prev < lo ? lo : (k_prev > hi ? hi : k_prev); wss = have_warm; }
                 int rk = bnb_solve(&s, ks, ks, wss, NULL, INFINITY);
-                if (rk < 0) return -1;
+                if (rk < 0) { rc = rk; goto done; }
                 seeded++;
                 const double *mk = slot_at(&s, rk);
                 if (slot_ok(mk) && mk[3] >= rho && mk[1] < best_obj) { best = rk; k_best = ks; best_obj = mk[1]; }
@@ -1111,6 +1127,8 @@ int plx_bnb(const plx_ctx *ctx, int N, int max_iter, int has_lead, int warm, int
         double tl = bnb_tol(rel, best_obj);
         for (int i = 0; i < nob; ++i) if (open_b[i] < best_obj - tl) exact = 0;
     }
+done:
+    if (rc != 0) best = -1;   /* a search cut short proves nothing: no plan */
     out[0] = best >= 0;
     out[1] = best;
     out[2] = k_best;
@@ -1120,7 +1138,7 @@ int plx_bnb(const plx_ctx *ctx, int N, int max_iter, int has_lead, int warm, int
     out[6] = best_obj;
     out[7] = reused;
     out[8] = seeded;
-    return 0;
+    return rc;
 }
 
 int plx_layout(long *out, int n) {

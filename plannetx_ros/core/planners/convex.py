@@ -161,7 +161,7 @@ class ConvexOcp:
         self._act = np.zeros(n * N_ROWS, dtype=np.uint8)
         self._base = self.base_bounds()
         self.lim = np.zeros(5)     # plx_bnb: v before, v relaxed, v after, s_change, kind
-        self.bnb_opt = np.zeros(3)  # plx_bnb: relative pruning tolerance, branching rule, s tolerance
+        self.bnb_opt = np.zeros(4)  # plx_bnb: relative pruning tolerance, branching rule, s tolerance, time limit
         self._pool: Optional[np.ndarray] = None   # plx_bnb's slots, allocated on first use (~2 MB)
         # the solver context (plx_ctx in _ipm.h): the buffers' addresses (they live as long as self), so
         # a call passes one pointer instead of ~20 arrays (ctypes converts each argument, ~0.3 us)

@@ -75,13 +75,15 @@ class MpcPlanner:
     the branch-and-bound runs: 'native' (default with the ipm engine: in C, ``plx_bnb``) or
     'python' (``_solve``, the reference: the same solves in the same order, tested equal plan for
     plan; always used with the casadi engine and in local mode); ``faults`` a :class:`SolveFaults`
-    (fault injection for tests; default none).
+    (fault injection for tests; default none); ``time_limit_s`` [s] the default time limit of a
+    plan (0: none; see :meth:`plan`).
     """
 
     def __init__(self, cfg: OcpConfig, engine: str = "ipm", warm_start: bool = True, mode: str = "global",
                  exact_penalty: float = 1e8, tol: float = 1e-8, max_iter: int = 200,
                  bnb_rel_tol: float = 1e-9, local_steps: int = 2, name: str = "mpc",
-                 branching: str = "hybrid", bnb: str = "native", faults: Optional[SolveFaults] = None) -> None:
+                 branching: str = "hybrid", bnb: str = "native", faults: Optional[SolveFaults] = None,
+                 time_limit_s: float = 0.0) -> None:
         if mode not in ("global", "local"):
             raise ValueError(f"mode must be one of 'global', 'local', got {mode!r}")
         if not 0 <= bnb_rel_tol < 1e-3:
@@ -90,6 +92,7 @@ class MpcPlanner:
             raise ValueError(f"branching must be one of 'crossing', 'bisect', 'hybrid', got {branching!r}")
         if bnb not in ("native", "python"):
             raise ValueError(f"bnb must be one of 'native', 'python', got {bnb!r}")
+        self.time_limit_s = _check_time_limit("time_limit_s", time_limit_s)
         self.branching = branching
         self.name = name
         self.config = cfg
@@ -117,7 +120,7 @@ class MpcPlanner:
         self._native = bnb == "native" and self._lib is not None
         self.bnb = "native" if self._native else "python"
         if self._native:
-            self.ocp.bnb_opt[:] = (self.bnb_rel_tol, _BRANCHING[branching], _S_TOL)
+            self.ocp.bnb_opt[:] = (self.bnb_rel_tol, _BRANCHING[branching], _S_TOL, 0.0)
             self.ocp.pool()
             self._bnb_out = np.zeros(9)   # see plx_bnb's ``out``
             self._p_bnb_out = self._bnb_out.ctypes.data
@@ -162,7 +165,8 @@ class MpcPlanner:
         :meth:`plan`) or ``"cold"``; ``""`` before the first plan."""
         return self._start
 
-    def plan(self, problem: PlanningProblem, guess: Optional[Plan] = None) -> Plan:
+    def plan(self, problem: PlanningProblem, guess: Optional[Plan] = None,
+             time_limit_s: Optional[float] = None) -> Plan:
         """The globally optimal plan of ``problem``; ValueError on invalid input.
 
         ``guess``: a plan of the same problem (e.g. a learned planner's, rejected by the plan check) to
@@ -171,16 +175,29 @@ class MpcPlanner:
         cold), and then bounds the crossing stages on either side (without a change ahead: the one
         convex solve starts from its controls). It changes iterations and time only: the
         branch-and-bound stays global, the plan is the same optimum within the solver's tolerance
-        (``last_start`` says which start was used)."""
+        (``last_start`` says which start was used).
+
+        ``time_limit_s`` [s] (None: the instance's ``time_limit_s``; 0: none): no convex solve starts
+        once this much time has passed since the call began. A search cut short proves nothing, so
+        the plan is then the braking plan with ``solver_status="time_limit"``, ``success=False`` and
+        ``fallback_used=True``. It is checked before each solve, so a plan can run over by one convex
+        solve (its iteration limit bounds it; about 2-10 ms at the default 200)."""
         t0 = time.perf_counter()
         cfg = self.config
         problem.check_horizon(cfg.horizon)
+        limit = self.time_limit_s if time_limit_s is None else _check_time_limit("time_limit_s", time_limit_s)
         if guess is not None and not (isinstance(guess, Plan) and guess.controls.shape == (cfg.horizon,)):
             raise ValueError(f"guess must be a Plan with {cfg.horizon} controls, got {type(guess).__name__}")
         lead = None if problem.lead is None else np.ascontiguousarray(problem.lead[1:, :2])
         try:
             solve = self._solve_native if self._native and self.mode == "global" else self._solve
-            best, k_best, n_solves, iters, exact = solve(problem, lead, guess if self.mode == "global" else None)
+            best, k_best, n_solves, iters, exact = solve(problem, lead, guess if self.mode == "global" else None,
+                                                         t0 + limit if limit > 0 else 0.0)
+        except _TimeLimit as over:
+            self._prev = None
+            return self._fallback(problem, t0, f"no plan within the time limit of {limit * 1e3:.3g} ms "
+                                  f"({over.solves} convex solves started)", over.iters, over.solves,
+                                  solver_status="time_limit")
         except Exception as exc:  # a bug or a native failure must never take the caller down
             log.exception("mpc solve raised")
             return self._fallback(problem, t0, f"solver raised {type(exc).__name__}: {exc}")
@@ -222,10 +239,11 @@ class MpcPlanner:
         return Plan._checked(X, best.U.copy(), status)
 
     # ------------------------------------------------------------------ internals
-    def _fallback(self, problem: PlanningProblem, t0: float, reason: str, iters: int = 0, n_solves: int = 0) -> Plan:
+    def _fallback(self, problem: PlanningProblem, t0: float, reason: str, iters: int = 0, n_solves: int = 0,
+                  solver_status: str = "fallback") -> Plan:
         states, controls = braking_plan(self.config, problem.x0)
         log.warning("mpc fallback: %s", reason)
-        status = PlanStatus(planner=self.name, success=False, solver_status="fallback",
+        status = PlanStatus(planner=self.name, success=False, solver_status=solver_status,
                             solve_time_s=time.perf_counter() - t0, iterations=iters, fallback_used=True,
                             message=f"safe braking plan: {reason}", convex_solves=n_solves)
         return Plan(states, controls, status)
@@ -328,7 +346,10 @@ class MpcPlanner:
         # one stage earlier; the last stage repeated (flat per-stage blocks of 1, 10, 21, 21 values)
         return tuple(np.concatenate((a[w:], a[-w:])) for a, w in ((U, 1), (E, 10), (T, 21), (L, 21)))
 
-    def _solve(self, problem: PlanningProblem, lead: Optional[np.ndarray], guess: Optional[Plan] = None):
+    def _solve(self, problem: PlanningProblem, lead: Optional[np.ndarray], guess: Optional[Plan] = None,
+               deadline: float = 0.0):
+        """The branch-and-bound in Python (the reference of ``_solve_native``); ``deadline``: the
+        ``time.perf_counter()`` after which no solve starts (0: none; :class:`_TimeLimit` then)."""
         n = self.config.horizon
         lim = self._limits(problem)
         warm: Any = self._warm_for(problem) if self.warm_start else None
@@ -344,6 +365,8 @@ class MpcPlanner:
 
         def solve(lo: int, hi: int, ws=None, cutoff: float = math.inf, primal=None) -> ConvexResult:
             nonlocal n_solves, iters
+            if deadline and time.perf_counter() > deadline:
+                raise _TimeLimit(n_solves, iters)
             if ws is _GUESS:
                 ws, primal = None, gu
             r = self.ocp.solve(x0, self._bounds(lim, lo, hi, bnd_buf), lead, ws, cutoff, primal,
@@ -506,9 +529,10 @@ class MpcPlanner:
         k_prev = (max(kp - 1, 1) if kp <= self.config.horizon else self.config.horizon + 1) if kp > 0 else None
         return k_prev, self._prev[0].max_sigma > 1e-3
 
-    def _solve_native(self, problem: PlanningProblem, lead: Optional[np.ndarray], guess: Optional[Plan] = None):
+    def _solve_native(self, problem: PlanningProblem, lead: Optional[np.ndarray], guess: Optional[Plan] = None,
+                      deadline: float = 0.0):
         """``_solve`` (global mode) in C, ``plx_bnb``: the same solves in the same order, without
-        ~60 us of Python per convex solve."""
+        ~60 us of Python per convex solve (``deadline`` as there: C gets the time left)."""
         lim4 = self._limits(problem)
         v1, v2, sc, kind = lim4
         vmax = self.config.v_max
@@ -522,9 +546,16 @@ class MpcPlanner:
         else:
             k_prev, root_cold = self._previous_step(prev is not None)
             self._start = "cold" if prev is None else "shifted"
+        if deadline:
+            # at least 1 ns: 0 would mean no limit in C
+            self.ocp.bnb_opt[3] = max(deadline - time.perf_counter(), 1e-9)
+        else:
+            self.ocp.bnb_opt[3] = 0.0
         rc = self.ocp.branch_and_bound(problem.x0, lead, lim, prev, k_prev or 0, int(root_cold),
                                        self.faults.fail_crossing, self._p_bnb_out, gu)
         out = self._bnb_out
+        if rc == -2:
+            raise _TimeLimit(int(out[3]), int(out[4]))
         if rc != 0:
             raise RuntimeError("branch-and-bound ran out of solution slots")
         if not out[0]:
@@ -583,6 +614,23 @@ class MpcPlanner:
         else:
             vhi = min(sl.v_max_1, c.v_max)
         return float(max((self._box_lo - Y).max(), (Y[:, 1:] - self._box_hi_aj).max(), (Y[:, 0] - vhi).max(), 0.0))
+
+
+class _TimeLimit(Exception):
+    """The time limit of a plan passed before the search ended (``solves`` convex solves and
+    ``iters`` IPM iterations spent)."""
+
+    def __init__(self, solves: int, iters: int) -> None:
+        super().__init__(f"time limit after {solves} convex solves")
+        self.solves, self.iters = solves, iters
+
+
+def _check_time_limit(name: str, value: Any) -> float:
+    """``value`` as a float in [0, 10] s; ValueError naming ``name`` otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+            math.isfinite(value) and 0.0 <= value <= 10.0):
+        raise ValueError(f"{name} must be a number in [0, 10] s (0: no limit), got {value!r}")
+    return float(value)
 
 
 def _range_violation(sums: np.ndarray, lo: int, hi: int) -> float:

@@ -18,18 +18,18 @@ The paper names a safety filter as future work; a planner that is put in a car n
    ``solver_status="braking"``, ``success=False``, ``fallback_used=True``.
 
 The status message always says which stage produced the plan and why the earlier ones were not
-used. Time budget: with ``budget_s > 0`` the MPC runs on a worker thread (the C solver releases the
-GIL) and the chain answers with the braking plan when it has not finished by ``budget_s`` after the
-call started; the late MPC result is discarded, and while that solve is still running a later call
-skips stage 2 (its status says so). ``budget_s = 0`` runs the MPC inline without a budget
-(deterministic: results do not depend on the machine's speed).
+used. Time budget: with ``budget_s > 0`` the MPC runs with the time left of ``budget_s`` after the
+call started as its time limit (``MpcPlanner.plan(time_limit_s=...)``, enforced inside the C
+branch-and-bound before each convex solve); a search cut short gives the braking plan and says so.
+The MPC runs inline in the caller's thread, so the chain pays no thread hand-off per MPC call.
+``budget_s = 0`` runs the MPC without a limit (deterministic: results do not depend on the
+machine's speed).
 """
 from __future__ import annotations
 
 import dataclasses
 import logging
 import math
-import threading
 import time
 from typing import Any, Optional
 
@@ -75,47 +75,6 @@ class SafeChainConfig:
         object.__setattr__(self, "budget_s", float(b))
 
 
-class _MpcWorker:
-    """One background thread that solves MPC problems one at a time (the MPC is not re-entrant)."""
-
-    def __init__(self, mpc: Any) -> None:
-        self._mpc = mpc
-        self._lock = threading.Lock()
-        self._wake = threading.Condition(self._lock)
-        self._job: Optional[tuple[PlanningProblem, Optional[Plan], threading.Event, list]] = None
-        self._busy = False
-        self._thread = threading.Thread(target=self._run, name="plannetx_safe-mpc", daemon=True)
-        self._thread.start()
-
-    @property
-    def busy(self) -> bool:
-        return self._busy
-
-    def submit(self, problem: PlanningProblem, guess: Optional[Plan]) -> tuple[threading.Event, list]:
-        done = threading.Event()
-        box: list = []  # receives (the Plan, the MPC's last_start), or the exception the MPC raised
-        with self._lock:
-            self._busy = True
-            self._job = (problem, guess, done, box)
-            self._wake.notify()
-        return done, box
-
-    def _run(self) -> None:
-        while True:
-            with self._lock:
-                while self._job is None:
-                    self._wake.wait()
-                problem, guess, done, box = self._job
-                self._job = None
-            try:
-                box.append((self._mpc.plan(problem, guess=guess), self._mpc.last_start))
-            except Exception as exc:  # the MPC never raises on valid input; report it rather than die
-                box.append(exc)
-            with self._lock:
-                self._busy = False
-            done.set()
-
-
 class SafePlanner:
     """The fallback chain as a ``Planner`` (see the module docstring). Built once: loads the model and
     the MPC solver."""
@@ -130,13 +89,11 @@ class SafePlanner:
         self.learned = LearnedPlanner(cfg, chain.model, checkpoint=chain.checkpoint, engine=chain.engine)
         self.mpc = MpcPlanner(cfg)
         self._box = box_limits(cfg.a_min, cfg.a_max, cfg.j_min, cfg.j_max)   # the stop bound's a, j boxes
-        self._worker = _MpcWorker(self.mpc) if chain.budget_s > 0 else None
         self.stage_counts = {s: 0 for s in STAGES}
 
     def reset(self) -> None:
         """Forget the MPC's warm start (the learned model is stateless)."""
-        if self._worker is None or not self._worker.busy:
-            self.mpc.reset()
+        self.mpc.reset()
 
     def plan(self, problem: PlanningProblem) -> Plan:
         """The first acceptable plan of the chain; ValueError on invalid input."""
@@ -191,19 +148,17 @@ class SafePlanner:
              t0: float) -> tuple[Optional[tuple[Plan, str]], str]:
         """((the MPC's plan, its ``last_start``) or None, why there is none: '' when it answered);
         ``guess``: the learned plan the MPC starts from when it has no shifted previous solution."""
-        if self._worker is None:
-            plan = self.mpc.plan(problem, guess=guess)
-            return (plan, self.mpc.last_start), ""
-        if self._worker.busy:
-            return None, "MPC still busy with an earlier problem that ran over the budget"
-        done, box = self._worker.submit(problem, guess)
-        remaining = self.chain.budget_s - (time.perf_counter() - t0)
-        if not done.wait(max(remaining, 0.0)):
-            return None, f"MPC did not answer within the budget of {self.chain.budget_s * 1e3:.0f} ms"
-        result = box[0]
-        if isinstance(result, Exception):
-            return None, f"MPC raised {type(result).__name__}: {result}"
-        return result, ""
+        budget = self.chain.budget_s
+        if budget <= 0.0:
+            return (self.mpc.plan(problem, guess=guess, time_limit_s=0.0), self.mpc.last_start), ""
+        left = budget - (time.perf_counter() - t0)
+        late = f"MPC did not answer within the budget of {budget * 1e3:.3g} ms"
+        if left <= 0.0:
+            return None, f"{late} (no time left after the learned plan)"
+        plan = self.mpc.plan(problem, guess=guess, time_limit_s=left)
+        if plan.status.solver_status == "time_limit":
+            return None, f"{late} ({plan.status.convex_solves} convex solves started)"
+        return (plan, self.mpc.last_start), ""
 
     def _emit(self, plan: Plan, t0: float, stage: str, message: str, success: bool,
               solver_status: str = "network") -> Plan:
