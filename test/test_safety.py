@@ -12,6 +12,7 @@ from plannetx_ros.core.config import OcpConfig
 from plannetx_ros.core.constraints import ROWS, SLACK_TOL, SPEED_LIMIT_TOL, check_plan, safety_distance
 from plannetx_ros.core.dynamics import rollout
 from plannetx_ros.core.planners import make_planner
+from plannetx_ros.core.planners.convex import SolveFaults
 from plannetx_ros.core.planners.fallback import braking_plan
 from plannetx_ros.core.planners.learned import shipped_checkpoint
 from plannetx_ros.core.prediction import predict_lead
@@ -234,18 +235,48 @@ def test_chain_mpc_stage_never_reverses_within_the_step():
     np.testing.assert_allclose(got.controls, ref.controls, atol=1e-6)
 
 
+class _TimedMpc(_FailingMpc):
+    """An MPC that records the time limit the chain hands it and runs out of it on every call but
+    the ``ok``-th (which it passes to the real MPC)."""
+
+    def __init__(self, real, ok):
+        self.real, self.ok, self.limits = real, ok, []
+
+    def plan(self, problem, guess=None, time_limit_s=None):
+        self.limits.append(time_limit_s)
+        if len(self.limits) == self.ok:
+            return self.real.plan(problem, guess=guess, time_limit_s=time_limit_s)
+        X, U = braking_plan(CFG, problem.x0)
+        from plannetx_ros.core.types import Plan, PlanStatus
+        return Plan(X, U, PlanStatus("mpc", False, "time_limit", 0.0, fallback_used=True, convex_solves=3,
+                                     message="safe braking plan: no plan within the time limit"))
+
+
 def test_chain_budget_gives_braking_plan_in_time():
-    """A budget the MPC cannot meet gives the braking plan, says so, and the next call with time
-    left plans with the MPC again (nothing is left running); a generous budget changes nothing."""
+    """The chain hands the MPC the time left of its budget; an MPC that runs out of it gives the
+    braking plan and the status says so; the next call plans with the MPC again (nothing is left
+    running); a budget already spent by the learned plan skips the MPC; a generous budget changes
+    nothing."""
     _need_shipped()
     p = PlanningProblem([0.0, 25.0, 0.0, 0.0], predict_lead(80.0, 15.0, -1.0, N, CFG.t_d, CFG.t_acc),
                         (25.0, 10.0, 120.0))
+    chain = make_planner("plannetx_safe", CFG, budget_s=0.1)
+    mpc = _TimedMpc(chain.mpc, ok=2)
+    chain.learned, chain.mpc = _Fixed(chain.learned, "violate"), mpc
+    plan = chain.plan(p)
+    st = plan.status
+    assert st.solver_status == "braking" and not st.success and st.fallback_used
+    assert "MPC did not answer within the budget of 100 ms (3 convex solves started)" in st.message, st.message
+    np.testing.assert_allclose(plan.states, braking_plan(CFG, p.x0)[0])
+    assert chain.plan(p).status.solver_status == "mpc_optimal"
+    assert len(mpc.limits) == 2 and all(0.0 < t < 0.1 for t in mpc.limits)
+    assert chain.stage_counts == {"network": 0, "mpc": 1, "braking": 1}
     tight = make_planner("plannetx_safe", CFG, budget_s=1e-9)
     tight.learned = _Fixed(tight.learned, "violate")
     plan = tight.plan(p)
     st = plan.status
     assert st.solver_status == "braking" and not st.success and st.fallback_used
-    assert "within the budget of 1e-06 ms" in st.message, st.message
+    assert "within the budget of 1e-06 ms (no time left after the learned plan)" in st.message, st.message
     np.testing.assert_allclose(plan.states, braking_plan(CFG, p.x0)[0])
     free = make_planner("plannetx_safe", CFG, budget_s=10.0)
     inline = make_planner("plannetx_safe", CFG, budget_s=0.0)
@@ -276,15 +307,18 @@ def test_mpc_time_limit(bnb):
     nxt = PlanningProblem(cut.states[1], None, (25.0, 10.0, 120.0))
     mpc.plan(nxt)
     assert mpc.last_start == "cold"
-    for limit in (1e-5, 1e-4, 3e-4, 1e-3, 5.0):
-        mpc.reset()
-        got = mpc.plan(p, time_limit_s=limit).status
-        if got.solver_status == "time_limit":
-            assert 0 <= got.convex_solves < ref.status.convex_solves + 1 and got.fallback_used
-        else:
-            assert got.solver_status == ref.status.solver_status and got.convex_solves == ref.status.convex_solves
-            assert abs(got.objective - ref.status.objective) <= 1e-9 * max(1.0, abs(ref.status.objective))
-    assert got.solver_status == "optimal"          # 5 s is ample
+    # cut short after k solves (fault injection: the limit counts as passed there, on any machine)
+    n = ref.status.convex_solves
+    for k in (1, n // 2, n - 1):
+        cut = make_planner("mpc", CFG, bnb=bnb, warm_start=False, faults=SolveFaults(time_limit_after=k))
+        st = cut.plan(p, time_limit_s=5.0).status
+        assert (st.solver_status, st.convex_solves, st.fallback_used) == ("time_limit", k, True), (k, st)
+        assert st.iterations > 0 and f"({k} convex solves started)" in st.message
+        assert cut.plan(p).status.solver_status == "optimal"    # the fault acts only with a time limit
+    full = make_planner("mpc", CFG, bnb=bnb, warm_start=False, faults=SolveFaults(time_limit_after=n))
+    got = full.plan(p, time_limit_s=5.0).status   # the search ends with its n-th solve: never cut short
+    assert (got.solver_status, got.convex_solves, got.iterations) == ("optimal", n, ref.status.iterations)
+    assert abs(got.objective - ref.status.objective) <= 1e-12 * max(1.0, abs(ref.status.objective))
     timed = make_planner("mpc", CFG, bnb=bnb, time_limit_s=1e-9)   # the instance's default limit
     assert timed.plan(p).status.solver_status == "time_limit"
     assert timed.plan(p, time_limit_s=0.0).status.solver_status == "optimal"   # 0: none

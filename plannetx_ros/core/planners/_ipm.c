@@ -831,19 +831,29 @@ typedef struct {
     const double *A, *B, *x0, *wa, *wj, *wu, *ws, *scal, *lead;
     double *work;
     unsigned char *act;
+    double deadline;   /* CLOCK_MONOTONIC seconds after which no retry starts (plx_bnb's time limit); 0: none */
 } ocp_t;
 
 static ocp_t ocp_from_ctx(const plx_ctx *ctx, int N, int max_iter, int has_lead) {
     ocp_t o = {N, max_iter, has_lead, ctx->A, ctx->B, ctx->x0, ctx->wa, ctx->wj, ctx->wu,
-               ctx->ws, ctx->scal, ctx->lead, ctx->work, ctx->act};
+               ctx->ws, ctx->scal, ctx->lead, ctx->work, ctx->act, 0.0};
     return o;
 }
+
+static double monotonic_s(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static int past(double deadline) { return deadline > 0.0 && monotonic_s() > deadline; }
 
 /* Solve with bounds bnd; on an iteration limit or numerical failure retry cold, then cold with
  * the safer fraction to the boundary, then (rare: multipliers near rho exhaust double precision
  * on a start far beyond a bound) with the exact penalty divided by 100 down to 1e4; the caller
  * sees the penalty used in meta[3]. fail_full: fault injection for tests (every attempt at the
- * configured penalty fails). */
+ * configured penalty fails). Past o->deadline no retry starts (the failed status stands), so a
+ * time-limited search overruns its limit by at most one attempt (max_iter IPM iterations). */
 static int convex_solve(const ocp_t *o, const double *bnd, int warm, double cutoff, int fail_full,
                         double *U, double *E, double *T, double *L, double *X, double *meta) {
     double sc[11], info[8] = {0};
@@ -857,14 +867,16 @@ static int convex_solve(const ocp_t *o, const double *bnd, int warm, double cuto
     int st = PLX_ATTEMPT(warm);
     iters += info[1];
     sc[10] = INFINITY;   /* a retry may change the penalty (another objective scale) */
-    if ((st == 1 || st == 2) && warm) { st = PLX_ATTEMPT(0); iters += info[1]; }
-    if (st == 1 || st == 2) { sc[9] = SAFE_STEP_FRACTION; st = PLX_ATTEMPT(0); iters += info[1]; }
-    while ((st == 1 || st == 2) && sc[2] > 1e4 * (1 + 1e-9)) {
+#define PLX_RETRY ((st == 1 || st == 2) && !past(o->deadline))
+    if (PLX_RETRY && warm) { st = PLX_ATTEMPT(0); iters += info[1]; }
+    if (PLX_RETRY) { sc[9] = SAFE_STEP_FRACTION; st = PLX_ATTEMPT(0); iters += info[1]; }
+    while (PLX_RETRY && sc[2] > 1e4 * (1 + 1e-9)) {
         sc[2] /= 100.0;
         st = PLX_ATTEMPT(0);
         iters += info[1];
     }
 #undef PLX_ATTEMPT
+#undef PLX_RETRY
     double obj_full = info[0];
     if (sc[2] < rho_cfg && (st == 0 || st == 3)) {
         double viol = 0.0;
@@ -904,14 +916,8 @@ typedef struct {
     int n_slots, n_solves, fail_k;
     double iters;
     int guess;   /* warm0 holds a primal guess (controls only): a warm solve starts from them */
-    double deadline;   /* CLOCK_MONOTONIC seconds after which no further solve starts; 0: none */
+    int stop_after;   /* fault injection: the time limit counts as passed after this many solves (0: never) */
 } bnb_t;
-
-static double monotonic_s(void) {
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 static double *slot_at(const bnb_t *s, int i) { return s->slots + (size_t)i * s->sl; }
 #define SLOT_U(p) ((p) + META)
@@ -939,7 +945,7 @@ static void bnb_bounds(const bnb_t *s, int lo, int hi) {
  * -2: the time limit has passed (checked before the solve starts). */
 static int bnb_solve(bnb_t *s, int lo, int hi, int warm, const double *primal, double cutoff) {
     if (s->n_slots >= max_slots(s->o.N)) return -1;
-    if (s->deadline > 0.0 && monotonic_s() > s->deadline) return -2;
+    if (past(s->o.deadline) || (s->stop_after > 0 && s->n_solves >= s->stop_after)) return -2;
     const int N = s->o.N;
     int i = s->n_slots++;
     double *p = slot_at(s, i);
@@ -979,7 +985,8 @@ static int bnb_split(int rule, int k, int lo, int hi) {
  * The global optimum over the crossing stage K = 1..N+1 (MpcPlanner's branch-and-bound, see
  * mpc.py; plan-for-plan the same solves as its Python reference implementation).
  * ctx->lim = [v before, v relaxed, v after, s_change, kind]; ctx->opt = [bnb_rel_tol,
- * branching rule, s tolerance, time limit in s from this call's start (<= 0: none)]; ctx->base the box bounds (N x 8) without speed limit rows.
+ * branching rule, s tolerance, time limit in s from this call's start (<= 0: none), fault
+ * injection for tests: the limit counts as passed after this many solves (0: never)]; ctx->base the box bounds (N x 8) without speed limit rows.
  * warm: 1 = ctx->U..ctx->L (contiguous) hold the previous MPC step's solution, shifted here by
  * one stage; k_prev: its crossing one stage earlier (0: none); 2 = ctx->U holds a primal
  * guess (N controls, e.g. a learned plan's; not shifted): the solves that would start from the
@@ -997,7 +1004,8 @@ int plx_bnb(const plx_ctx *ctx, int N, int max_iter, int has_lead, int warm, int
     const double *opt = ctx->opt;
     bnb_t s = {ocp_from_ctx(ctx, N, max_iter, has_lead), ctx->base, ctx->lim, ctx->bnd, ctx->pool,
                (double *)ctx->pool + (size_t)N * (1 + NE + 2 * NR), slot_len(N), 0, 0, fail_k, 0.0,
-               warm == 2, opt[3] > 0.0 ? monotonic_s() + opt[3] : 0.0};
+               warm == 2, (int)opt[4]};
+    if (opt[3] > 0.0) s.o.deadline = monotonic_s() + opt[3];
     const double rel = opt[0], stol = opt[2];
     const int rule = (int)opt[1], kind = (int)s.lim[4];
     const double rho = s.o.scal[2];

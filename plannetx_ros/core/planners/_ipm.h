@@ -36,7 +36,7 @@ enum { PLX_META = 12 };
  * scal 11 = [wd, waN, rho, dmin, tb, ab, tol, mu0, lam_dist0, tau_min, cutoff]; bnd N x PLX_NB;
  * lead N x 2 (s, v of stages 1..N); the iterate U (N) | E (N PLX_NE) | T | L (N PLX_NR each),
  * contiguous; X (N+1) x 4; work plx_work_size(N) doubles; act N PLX_NR bytes; base N x PLX_NB (box
- * bounds without speed-limit rows); lim 5 and opt 4 (see plx_bnb); pool plx_pool_size(N) doubles. */
+ * bounds without speed-limit rows); lim 5 and opt 5 (see plx_bnb); pool plx_pool_size(N) doubles. */
 typedef struct plx_ctx {
     const double *A, *B, *x0, *wa, *wj, *wu, *ws, *scal;
     double *bnd;

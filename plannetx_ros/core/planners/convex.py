@@ -89,14 +89,18 @@ class SolveFaults:
     """Fault injection (the documented seam for tests; production uses the default, no fault):
     ``fail_crossing`` = K > 0 makes every solve of the crossing subproblem P(K) fail at the configured
     exact penalty, as a start far beyond a bound sometimes does, so the solver takes its real
-    reduced-penalty path. Passed to ``MpcPlanner(faults=...)`` (``make_planner("mpc", faults=...)``)."""
+    reduced-penalty path; ``time_limit_after`` = k > 0 makes a plan with a time limit find it passed
+    once k convex solves have started (a search cut short at a known point, independent of the
+    machine's speed). Passed to ``MpcPlanner(faults=...)`` (``make_planner("mpc", faults=...)``)."""
 
     fail_crossing: int = 0
+    time_limit_after: int = 0
 
     def __post_init__(self) -> None:
-        k = self.fail_crossing
-        if isinstance(k, bool) or not isinstance(k, int) or k < 0:
-            raise ValueError(f"SolveFaults.fail_crossing must be an int >= 0 (0 = no fault), got {k!r}")
+        for name in ("fail_crossing", "time_limit_after"):
+            k = getattr(self, name)
+            if isinstance(k, bool) or not isinstance(k, int) or k < 0:
+                raise ValueError(f"SolveFaults.{name} must be an int >= 0 (0 = no fault), got {k!r}")
 
 
 class ConvexOcp:
@@ -161,7 +165,8 @@ class ConvexOcp:
         self._act = np.zeros(n * N_ROWS, dtype=np.uint8)
         self._base = self.base_bounds()
         self.lim = np.zeros(5)     # plx_bnb: v before, v relaxed, v after, s_change, kind
-        self.bnb_opt = np.zeros(4)  # plx_bnb: relative pruning tolerance, branching rule, s tolerance, time limit
+        # plx_bnb: relative pruning tolerance, branching rule, s tolerance, time limit, fault injection
+        self.bnb_opt = np.zeros(5)
         self._pool: Optional[np.ndarray] = None   # plx_bnb's slots, allocated on first use (~2 MB)
         # the solver context (plx_ctx in _ipm.h): the buffers' addresses (they live as long as self), so
         # a call passes one pointer instead of ~20 arrays (ctypes converts each argument, ~0.3 us)

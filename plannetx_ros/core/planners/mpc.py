@@ -120,7 +120,7 @@ class MpcPlanner:
         self._native = bnb == "native" and self._lib is not None
         self.bnb = "native" if self._native else "python"
         if self._native:
-            self.ocp.bnb_opt[:] = (self.bnb_rel_tol, _BRANCHING[branching], _S_TOL, 0.0)
+            self.ocp.bnb_opt[:] = (self.bnb_rel_tol, _BRANCHING[branching], _S_TOL, 0.0, 0.0)
             self.ocp.pool()
             self._bnb_out = np.zeros(9)   # see plx_bnb's ``out``
             self._p_bnb_out = self._bnb_out.ctypes.data
@@ -180,8 +180,10 @@ class MpcPlanner:
         ``time_limit_s`` [s] (None: the instance's ``time_limit_s``; 0: none): no convex solve starts
         once this much time has passed since the call began. A search cut short proves nothing, so
         the plan is then the braking plan with ``solver_status="time_limit"``, ``success=False`` and
-        ``fallback_used=True``. It is checked before each solve, so a plan can run over by one convex
-        solve (its iteration limit bounds it; about 2-10 ms at the default 200)."""
+        ``fallback_used=True``. The C search checks it before each convex solve and before each of a
+        solve's retries, so a plan runs over by at most one IPM attempt (``max_iter`` iterations,
+        about 2 ms at the default 200) plus its own bookkeeping; the Python search (the casadi
+        engine, ``bnb="python"``, local mode) checks it before each convex solve only."""
         t0 = time.perf_counter()
         cfg = self.config
         problem.check_horizon(cfg.horizon)
@@ -365,7 +367,7 @@ class MpcPlanner:
 
         def solve(lo: int, hi: int, ws=None, cutoff: float = math.inf, primal=None) -> ConvexResult:
             nonlocal n_solves, iters
-            if deadline and time.perf_counter() > deadline:
+            if deadline and (time.perf_counter() > deadline or 0 < self.faults.time_limit_after <= n_solves):
                 raise _TimeLimit(n_solves, iters)
             if ws is _GUESS:
                 ws, primal = None, gu
@@ -546,13 +548,15 @@ class MpcPlanner:
         else:
             k_prev, root_cold = self._previous_step(prev is not None)
             self._start = "cold" if prev is None else "shifted"
-        if deadline:
-            # at least 1 ns: 0 would mean no limit in C
-            self.ocp.bnb_opt[3] = max(deadline - time.perf_counter(), 1e-9)
-        else:
-            self.ocp.bnb_opt[3] = 0.0
-        rc = self.ocp.branch_and_bound(problem.x0, lead, lim, prev, k_prev or 0, int(root_cold),
-                                       self.faults.fail_crossing, self._p_bnb_out, gu)
+        opt = self.ocp.bnb_opt
+        # the time left, at least 1 ns: 0 means no limit in C
+        opt[3] = max(deadline - time.perf_counter(), 1e-9) if deadline else 0.0
+        opt[4] = self.faults.time_limit_after if deadline else 0
+        try:
+            rc = self.ocp.branch_and_bound(problem.x0, lead, lim, prev, k_prev or 0, int(root_cold),
+                                           self.faults.fail_crossing, self._p_bnb_out, gu)
+        finally:
+            opt[3] = opt[4] = 0.0
         out = self._bnb_out
         if rc == -2:
             raise _TimeLimit(int(out[3]), int(out[4]))

@@ -20,8 +20,10 @@ The paper names a safety filter as future work; a planner that is put in a car n
 The status message always says which stage produced the plan and why the earlier ones were not
 used. Time budget: with ``budget_s > 0`` the MPC runs with the time left of ``budget_s`` after the
 call started as its time limit (``MpcPlanner.plan(time_limit_s=...)``, enforced inside the C
-branch-and-bound before each convex solve); a search cut short gives the braking plan and says so.
-The MPC runs inline in the caller's thread, so the chain pays no thread hand-off per MPC call.
+branch-and-bound before each convex solve and retry: the answer comes within the budget plus at most
+one IPM attempt, about 2 ms); a search cut short gives the braking plan and says so. The MPC runs in
+the caller's thread, so the chain pays no thread hand-off per MPC call. Without a C compiler the MPC
+is CasADi + IPOPT, whose search checks the limit between solves only (a warning says so at start-up).
 ``budget_s = 0`` runs the MPC without a limit (deterministic: results do not depend on the
 machine's speed).
 """
@@ -53,7 +55,7 @@ _START_TEXT = {"guess": "started from the learned plan", "shifted": "started fro
 class SafeChainConfig:
     """model: the learned backend that plans first (``plannetx``, ``plannetx_enc``, ``plannetx_lu``,
     ``bc``); checkpoint: its checkpoint (None = shipped); engine: its inference engine; budget_s [s]:
-    the MPC stage's time budget from the start of the call (0 = none, inline); name: the backend name
+    the MPC stage's time budget from the start of the call (0 = none); name: the backend name
     in statuses."""
 
     model: str = "plannetx"
@@ -89,6 +91,9 @@ class SafePlanner:
         self.learned = LearnedPlanner(cfg, chain.model, checkpoint=chain.checkpoint, engine=chain.engine)
         self.mpc = MpcPlanner(cfg)
         self._box = box_limits(cfg.a_min, cfg.a_max, cfg.j_min, cfg.j_max)   # the stop bound's a, j boxes
+        if chain.budget_s > 0 and self.mpc.engine != "ipm":
+            log.warning("%s: the MPC uses the %s engine: its budget of %.3g ms is checked between convex "
+                        "solves only, so a plan can take longer", self.name, self.mpc.engine, chain.budget_s * 1e3)
         self.stage_counts = {s: 0 for s in STAGES}
 
     def reset(self) -> None:
