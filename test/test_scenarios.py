@@ -179,6 +179,31 @@ def test_close_follow_starts_inside_the_distance_behind_a_braking_lead_and_stays
         make_scenario("no_such_kind", 0)
 
 
+def test_noisy_follow_lead_is_recorded_with_ngsim_like_acceleration():
+    """A recorded lead whose s and v integrate its true motion while its recorded acceleration (what
+    the prediction uses) carries NGSIM-like noise: mostly quiet, bursts to the +-3.41 m/s^2 clip."""
+    from plannetx_ros.core.scenarios.synthetic import NGSIM_A_CLIP
+
+    rec, leaves = [], 0
+    for seed in range(200):
+        sc = make_scenario("noisy_follow", seed)
+        (lead,) = sc.cars
+        tr = lead.track
+        assert lead.recorded and lead.lane == "ego" and tr.t[0] == 0.0 and tr.t[-1] >= sc.duration_s - 1e-9
+        assert np.all(np.diff(tr.s) >= -1e-12) and np.all(tr.v >= 0.0)
+        # s and v integrate a motion whose accelerations are at most the lead's braking bound, 4 m/s^2
+        dv = np.diff(tr.v) / np.diff(tr.t)
+        assert dv.min() >= -4.0 - 1e-9 and dv.max() <= 1.2 + 1e-9
+        np.testing.assert_allclose(np.diff(tr.s), (tr.v[:-1] + tr.v[1:]) / 2 * np.diff(tr.t), atol=1e-9)
+        assert np.abs(tr.a).max() <= NGSIM_A_CLIP
+        rec.append(np.abs(tr.a))
+        leaves += not tr.in_ego_lane[-1]
+    a = np.concatenate(rec)
+    assert np.median(a) < 1.0 and 0.04 < np.mean(a > 2.5) < 0.2 and np.mean(a == NGSIM_A_CLIP) > 0.01
+    assert 40 < leaves < 100                                                   # about a third leave the lane
+    assert "noisy_follow" not in ALL_KINDS and "noisy_follow" not in suite_counts(1540)
+
+
 def test_stop_and_go_lead_stops_and_restarts():
     cfg = OcpConfig()
     for seed in range(5):

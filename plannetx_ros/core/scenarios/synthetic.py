@@ -36,6 +36,13 @@ so the suite's figures stay comparable):
   distance behind a lead (ego 6..28 m/s, lead -2..+1 m/s of it) that brakes to 0.3..0.9 x its speed
   (up to 1.5..4 m/s^2) from 0..1.5 s, and with probability 1/2 leaves the lane at 1..4 s (then a
   farther car leads with probability 1/2, else the road is free).
+- ``noisy_follow``: recorded highway traffic's measured lead acceleration. The ego 0.35..1.5 x the
+  safety distance behind a recorded lead (ego 4..28 m/s, lead -3..+1 m/s of it) whose true motion
+  holds accelerations for 0.5..2.5 s each (gentle, +-0.5 m/s^2, or up to -b..1.2 m/s^2 with b
+  1.5..4; stopping at v = 0), and whose recorded acceleration, the one the prediction uses, is the
+  true one plus a noise of quiet stretches and bursts clipped to +-3.41 m/s^2, as in the NGSIM
+  recordings (median |a| 0.1 m/s^2, 10 % of the samples above 2.5 m/s^2, 5 % at the clip); with
+  probability 1/3 the lead leaves the lane at 1..4 s.
 
 Every generated scenario is checked to leave a collision avoidable: where a car enters the ego's path
 (start, cut-in, cut-out revealing a car) the ego, reacting one step t_d later with full jerk-limited
@@ -64,7 +71,7 @@ SCENARIO_KINDS: tuple[str, ...] = ("braking", "speed_limit_down", "speed_limit_u
 EXTRA_KINDS: tuple[str, ...] = ("speed_limit_low", "cut_out", "stop_and_go", "close_start", "over_limit",
                                 "multi_cut_in", "idm_traffic")
 ALL_KINDS: tuple[str, ...] = SCENARIO_KINDS + EXTRA_KINDS
-TRAINING_KINDS: tuple[str, ...] = ("close_follow",)
+TRAINING_KINDS: tuple[str, ...] = ("close_follow", "noisy_follow")
 GENERATED_KINDS: tuple[str, ...] = ALL_KINDS + TRAINING_KINDS  # what make_scenario draws
 SUITE_SHARES: dict[str, float] = {k: 1.0 / len(ALL_KINDS) for k in ALL_KINDS}
 AVOID_MARGIN_M = 1.0  # m: the gap a reacting, fully braking ego keeps in every generated scenario
@@ -238,6 +245,48 @@ def _constant_track(s0: float, v: float, t_end: float, t_lane: Optional[float], 
     return RecordedTrack(t=t, s=s0 + v * t, v=np.full(t.shape, v), a=np.zeros(t.shape), in_ego_lane=lane)
 
 
+NGSIM_A_CLIP = 3.41   # m/s^2: NGSIM's recorded accelerations are clipped at 11.2 ft/s^2
+
+
+def _noisy_track(rng: np.random.Generator, s0: float, v0: float, t_end: float, b: float,
+                 t_leave: Optional[float]) -> RecordedTrack:
+    """A recorded lead sampled every 0.1 s over [0, t_end]. Its true accelerations are held 0.5..2.5 s
+    each, gentle (uniform in +-0.5 m/s^2) with probability 0.6, else uniform in [-b, 1.2] m/s^2 (the
+    car stops at v = 0 rather than reverse); s and v integrate them exactly. The recorded ``a`` is
+    the true one plus a noise that switches between a quiet regime (AR(1), correlation 0.8 per
+    sample, standard deviation 0.1) and bursts (standard deviation 2.5; entered with probability
+    0.04 and left with 0.2 per sample), clipped to ``NGSIM_A_CLIP``: as in the NGSIM recordings,
+    where the median |a| is 0.1 m/s^2, 10 % of the samples exceed 2.5 m/s^2 and 5 % sit at the clip.
+    In the ego lane until ``t_leave`` (None: all along)."""
+    dt = 0.1
+    t = np.round(np.arange(0.0, t_end + 0.05, dt), 10)
+    m = t.shape[0]
+    a_true = np.empty(m)
+    k = 0
+    while k < m:
+        n = max(1, int(round(rng.uniform(0.5, 2.5) / dt)))
+        a_true[k:k + n] = rng.uniform(-0.5, 0.5) if rng.uniform() < 0.6 else rng.uniform(-b, 1.2)
+        k += n
+    s, v = np.empty(m), np.empty(m)
+    s[0], v[0] = s0, v0
+    for i in range(1, m):
+        if v[i - 1] + a_true[i - 1] * dt < 0.0:   # stops within the sample: stands still
+            a_true[i - 1] = -v[i - 1] / dt
+        a = a_true[i - 1]
+        s[i] = s[i - 1] + v[i - 1] * dt + 0.5 * a * dt * dt
+        v[i] = max(0.0, v[i - 1] + a * dt)
+    if v[-1] == 0.0:
+        a_true[-1] = 0.0
+    rho, noise, e, burst = 0.8, np.empty(m), 0.0, False
+    for i in range(m):
+        burst = rng.uniform() < (0.8 if burst else 0.04)
+        e = rho * e + np.sqrt(1.0 - rho * rho) * (2.5 if burst else 0.1) * rng.standard_normal()
+        noise[i] = e
+    a_rec = np.clip(a_true + noise, -NGSIM_A_CLIP, NGSIM_A_CLIP)
+    lane = t < t_leave - 1e-9 if t_leave is not None else np.ones(m, bool)
+    return RecordedTrack(t=t, s=s, v=v, a=a_rec, in_ego_lane=lane)
+
+
 def _make_extra(kind: str, seed: int, rng: np.random.Generator, cfg: OcpConfig) -> Scenario:
     """The benchmark kinds (``EXTRA_KINDS``) and the training kinds (``TRAINING_KINDS``; parameter ranges
     in the module docstring)."""
@@ -396,6 +445,15 @@ def _make_extra(kind: str, seed: int, rng: np.random.Generator, cfg: OcpConfig) 
         desc = (f"starts {gap:.1f} m (< safety distance {need:.1f} m) behind a lead at {v_l:.1f} m/s that brakes "
                 f"to {v_to:.1f} m/s (<= {b:.1f} m/s^2) from t={t_b:.1f} s"
                 + (f" and leaves the lane at t={t_leave:.1f} s{far_txt}" if t_leave is not None else ""))
+        x0 = (0.0, float(v0), 0.0, 0.0)
+    elif kind == "noisy_follow":
+        v0, v_l, need, gap, b = _start_inside(cfg, rng, (4.0, 28.0), (-3.0, 1.0), (0.35, 1.5), brake=(1.5, 4.0))
+        t_leave = float(rng.uniform(1.0, 4.0)) if rng.uniform() < 1.0 / 3.0 else None
+        cars = (TrafficCar("lead", s0=gap, v0=v_l, track=_noisy_track(rng, gap, v_l, duration, b, t_leave)),)
+        limit = SpeedLimit(v_top, v_top)
+        desc = (f"starts {gap:.1f} m ({gap / need:.2f} x the safety distance) behind a recorded lead at "
+                f"{v_l:.1f} m/s with noisy measured acceleration (true braking <= {b:.1f} m/s^2)"
+                + (f", which leaves the lane at t={t_leave:.1f} s" if t_leave is not None else ""))
         x0 = (0.0, float(v0), 0.0, 0.0)
     else:  # pragma: no cover - make_scenario validated the kind
         raise ValueError(f"unknown scenario kind {kind!r}")
