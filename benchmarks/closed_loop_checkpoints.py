@@ -1,18 +1,21 @@
 """Closed-loop distance of learned checkpoints to the MPC, per scenario kind (a development check for
 training rounds; `plannetx-ros benchmark` is the full benchmark of the registered backends).
 
-    .venv/bin/python benchmarks/closed_loop_checkpoints.py [--n 110] [--seed S] BACKEND[=CHECKPOINT] ...
+    .venv/bin/python benchmarks/closed_loop_checkpoints.py [--n 110] [--seed S] [--egos K] BACKEND[=CHECKPOINT] ...
 
 Runs the first N scenarios of the synthetic suite (kinds interleaved; ``--seed``: each kind's seeds from
 S on, e.g. 50000 for scenarios that neither the benchmark suite, seeds from 0, nor the aggregation
 rounds, seeds from 100000, draw: a held-out set for choosing between checkpoints) and the CommonRoad files in
 ../shared/data/commonroad (if present) with each planner and the MPC, and prints per kind the mean
 of d_s, d_v, d_a (core/evaluation/metrics.py:trajectory_distance), the v = 0 stops, the collisions
-(events) and the share of plans whose status is not a success.
+(events) and the share of plans whose status is not a success. ``--egos K``: also each CommonRoad file
+replayed with each of its first K recorded vehicles (by id) of at least 6 s as the ego (kind
+``commonroad_egos``; ``load_commonroad(ego_id=...)``): real traffic beyond the files' planning problems.
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from pathlib import Path
 
@@ -21,7 +24,7 @@ import numpy as np
 from plannetx_ros.core.config import OcpConfig
 from plannetx_ros.core.evaluation.metrics import trajectory_distance
 from plannetx_ros.core.planners import make_planner
-from plannetx_ros.core.scenarios.commonroad import load_commonroad
+from plannetx_ros.core.scenarios.commonroad import load_commonroad, recorded_vehicles
 from plannetx_ros.core.scenarios.synthetic import synthetic_suite
 from plannetx_ros.core.sim import run_closed_loop
 
@@ -35,11 +38,23 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0, help="first scenario seed of each kind (default 0: the "
                     "benchmark suite's scenarios)")
     ap.add_argument("--no-commonroad", action="store_true", help="leave out the CommonRoad files")
+    ap.add_argument("--egos", type=int, default=0, help="per CommonRoad file, also replay it with each of its "
+                    "first K recorded vehicles (>= 6 s) as the ego (default 0)")
     args = ap.parse_args()
+    if args.egos < 0:
+        ap.error("--egos must be >= 0")
     cfg = OcpConfig()
     scenarios = synthetic_suite(args.n, seed=args.seed, cfg=cfg) if args.n else []
     if CR.is_dir() and not args.no_commonroad:
         scenarios += load_commonroad(CR, cfg)
+        for f in sorted(CR.glob("*.xml")) if args.egos else []:
+            for vid in recorded_vehicles(f, min_duration_s=6.0)[:args.egos]:
+                try:
+                    [sc] = load_commonroad(f, cfg, ego_id=vid)
+                except ValueError as exc:   # e.g. a vehicle off the mapped road
+                    print(f"skipped: {exc}")
+                    continue
+                scenarios.append(dataclasses.replace(sc, name=f"{sc.name}_ego{vid}", kind="commonroad_egos"))
     mpc = make_planner("mpc", cfg)
     ref = {s.name: run_closed_loop(s, mpc).ego for s in scenarios}
     for spec in args.planners:

@@ -209,6 +209,31 @@ def test_ego_id_replaces_a_recorded_vehicle(raw):
     assert s_rear == pytest.approx(dist - nxt.obstacle_shape.length / 2 - ob.obstacle_shape.length / 2, abs=0.3)
 
 
+def test_recorded_vehicles_are_the_egos_load_commonroad_accepts(raw):
+    """``recorded_vehicles``: the file's dynamic vehicles, by recorded span, checked against
+    commonroad-io's own reading; each can replace the ego."""
+    from plannetx_ros.core.scenarios import recorded_vehicles
+
+    name = "USA_US101-10_1_T-1"
+    cr, _ = raw[name]
+    spans = {o.obstacle_id: len(o.prediction.trajectory.state_list) * DT_FILE for o in cr.dynamic_obstacles
+             if o.prediction is not None and o.obstacle_type.name in ("CAR", "TRUCK", "BUS", "MOTORCYCLE")}
+    every = recorded_vehicles(DATA / f"{name}.xml")
+    long = recorded_vehicles(DATA / f"{name}.xml", min_duration_s=6.0)
+    assert every == sorted(spans) and long == sorted(i for i, d in spans.items() if d >= 6.0 - 1e-9)
+    assert 0 < len(long) < len(every) and 542 in long
+    [sc] = load_commonroad(DATA / f"{name}.xml", ego_id=long[0])
+    assert f"replaces recorded vehicle {long[0]}" in sc.description and sc.duration_s > 0
+    for bad, needle in ((-1.0, "min_duration_s must be a number >= 0"), (math.nan, "min_duration_s"),
+                        (True, "min_duration_s")):
+        with pytest.raises(ValueError, match=needle):
+            recorded_vehicles(DATA / f"{name}.xml", min_duration_s=bad)
+    with pytest.raises(ValueError, match="needs one CommonRoad XML file"):
+        recorded_vehicles(DATA)
+    with pytest.raises(ValueError, match="does not exist"):
+        recorded_vehicles(DATA / "no_such.xml")
+
+
 @pytest.mark.filterwarnings("ignore:.*has no lanelet type:UserWarning")
 def test_2020a_file_with_speed_limit_signs(tmp_path, scenarios):
     """A scenario written in format 2020a by commonroad-io's writer, with MAX_SPEED signs added on the

@@ -644,6 +644,30 @@ def _scenario_from_file(path: Path, cfg: OcpConfig, ego_id: Optional[int],
                     ego_length=float(ego_length), description=description, source=str(path), ego_track=ego_track)
 
 
+def recorded_vehicles(path: PathLike, min_duration_s: float = 0.0) -> list[int]:
+    """Ids (sorted) of the recorded vehicles of one CommonRoad XML file (dynamic obstacles of
+    ``VEHICLE_TYPES`` with a trajectory) whose recording spans at least ``min_duration_s`` [s]: the
+    candidates for ``load_commonroad(path, ego_id=...)``, which replays the file with each of them as
+    the ego (a real-traffic set many times the size of the planning problems alone). ValueError (one
+    line) for a missing or unreadable file, or a negative duration."""
+    if isinstance(min_duration_s, bool) or not isinstance(min_duration_s, (int, float)) or not (
+            math.isfinite(min_duration_s) and min_duration_s >= 0):
+        raise ValueError(f"min_duration_s must be a number >= 0 [s], got {min_duration_s!r}")
+    files = _xml_files(path)
+    if len(files) != 1:
+        raise ValueError(f"recorded_vehicles needs one CommonRoad XML file, got the folder {path}")
+    cr, _ = _read(files[0])
+    dt = float(cr.dt)
+    ids = []
+    for o in cr.dynamic_obstacles:
+        traj = getattr(o.prediction, "trajectory", None) if o.prediction is not None else None
+        if o.obstacle_type.name not in VEHICLE_TYPES or traj is None or not traj.state_list:
+            continue
+        if len(traj.state_list) * dt >= min_duration_s - 1e-9:
+            ids.append(int(o.obstacle_id))
+    return sorted(ids)
+
+
 def load_commonroad(path: PathLike, cfg: Optional[OcpConfig] = None, ego_id: Optional[int] = None,
                     default_speed_limit: Optional[float] = None) -> list[Scenario]:
     """Closed-loop scenarios of one CommonRoad XML file (2018b or 2020a) or of every ``*.xml`` file in a
