@@ -436,4 +436,44 @@ rounds:
       sampling: loss
       sampling_mix: 0.3
       drop_box_breaking: true
+  - name: round15     # round 14's model on its own states, the same kinds and counts, plus the training kinds
+    # close_follow (with rounds 13 and 14: the ego starts inside the safety distance behind a braking lead)
+    # and noisy_follow (with round 14: a recorded lead with NGSIM-like measured acceleration), noisy_follow
+    # counted twice; 2 epochs from round 14 at width 384. The aggregation d14_nf records its checkpoint as
+    # `shipped` (round 14 was the shipped model, the same file as runs/exp_w384/best.pt).
+    aggregate:
+      - {out: data/dagger/d14_pol, policy: plannetx, checkpoint: runs/exp_w384/best.pt,
+         n_per_kind: 100, seed: 4100000, beta: 0, rng_seed: 41, workers: 2}
+      - {out: data/dagger/d14_hard, policy: plannetx, checkpoint: runs/exp_w384/best.pt,
+         kinds: "close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low,speed_limit_down",
+         n_per_kind: 150, seed: 4200000, beta: 0, rng_seed: 42, workers: 2}
+      - {out: data/dagger/d13_cf, policy: plannetx, checkpoint: runs/plannetx_dagger13/best.pt,
+         kinds: close_follow, n_per_kind: 300, seed: 4000000, beta: 0, rng_seed: 40, workers: 2}
+      - {out: data/dagger/d14_cf, policy: plannetx, checkpoint: runs/exp_w384/best.pt,
+         kinds: close_follow, n_per_kind: 300, seed: 4300000, beta: 0, rng_seed: 43, workers: 2}
+      - {out: data/dagger/d14_nf, policy: plannetx, checkpoint: runs/exp_w384/best.pt,
+         kinds: noisy_follow, n_per_kind: 800, seed: 4400000, beta: 0, rng_seed: 44, workers: 2}
+    train:
+      init_from: runs/exp_w384/best.pt
+      model: plannetx
+      train_data: data/dagger/d14_nf,data/dagger/d14_nf,data/dagger/d14_cf,data/dagger/d14_hard,data/dagger/d14_pol,data/dagger/d13_cf,data/dagger/d13_hard,data/dagger/d13_pol,data/dagger/d12_hard,data/dagger/d12_pol,data/dagger/d11_hard,data/dagger/d11_pol,data/dagger/d10_hard,data/dagger/d10_pol,data/dagger/d9_hard,data/dagger/d9_pol,data/dagger/d7_hard,data/dagger/d7_pol,data/dagger/d6_hard,data/dagger/d6_pol,data/dagger/d5_hard,data/dagger/d5_pol,data/dagger/d4_pol,data/dagger/d3_pol,data/dagger/d2_pol,data/dagger/d1_pol,data/dagger/d1b_mix,data/dagger/d0_pol,data/dagger/d0_mpc,data/wide/train,data/paper/train,data/paper/train
+      val_data: data/paper/val,data/wide/val,data/dagger/val_pol
+      test_data: data/wide/test
+      out: runs/plannetx_dagger15n
+      width: 384
+      depth: 3
+      lookahead: [1, 2, 3, 4, 6, 8, 10, 13, 16, 20, 25, 30]
+      project: true
+      lr: 0.0001
+      lr_final_factor: 0.06
+      batch_size: 256
+      epochs: 2
+      w_violation: 1.0
+      seed: 16
+      gamma: 0.8
+      threads: 2
+      ema: 0.999
+      sampling: loss
+      sampling_mix: 0.3
+      drop_box_breaking: true
 export: plannetx_ros/models/plannetx.pt
