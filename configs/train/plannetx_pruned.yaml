@@ -12,9 +12,10 @@
 # (their headers say what each does):
 #   prune      configs/compress/plannetx_pruned.yaml: 4 pruning steps on sampled paper-distribution data,
 #              then 3 epochs on all the data of the parent's last round;
-#   dagger1-5  configs/compress/plannetx_pruned_ft{,2,3,4,5}.yaml: a DAgger round of the pruned model each
-#              (it drives the scenario kinds from perturbed starts, the MPC labels every visited
-#              problem), 2 epochs on its own states (twice), the earlier rounds' and all the data before.
+#   dagger1-7  configs/compress/plannetx_pruned_ft{,2,3,4,5,6,7}.yaml: a DAgger round of the pruned model
+#              each (it drives the scenario kinds from perturbed starts, the MPC labels every visited
+#              problem), 2 epochs on its own states (twice), the earlier rounds' and all the data before;
+#              dagger7 adds the training kinds close_follow and noisy_follow.
 # The aggregation dpr13b_* was collected with the then-shipped plannetx_ros/models/plannetx_pruned.pt,
 # the same weights as runs/compress/plannetx_pruned_r13_ft.pt (state_dicts equal); its manifest names
 # the latter, as this recipe does.
@@ -73,4 +74,25 @@ rounds:
          n_per_kind: 150, seed: 3700000, beta: 0, rng_seed: 37, workers: 2}
     compress: {recipe: configs/compress/plannetx_pruned_ft5.yaml, checkpoint: runs/compress/plannetx_pruned_r13_ft4.pt,
                out: runs/compress/plannetx_pruned_r13_ft5.pt}
+  - name: dagger6     # dagger5's model on its own states
+    aggregate:
+      - {out: data/dagger/dpr13f_pol, policy: plannetx, checkpoint: runs/compress/plannetx_pruned_r13_ft5.pt,
+         n_per_kind: 100, seed: 3800000, beta: 0, rng_seed: 38, workers: 2}
+      - {out: data/dagger/dpr13f_hard, policy: plannetx, checkpoint: runs/compress/plannetx_pruned_r13_ft5.pt,
+         kinds: "close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low,speed_limit_down",
+         n_per_kind: 150, seed: 3900000, beta: 0, rng_seed: 39, workers: 2}
+    compress: {recipe: configs/compress/plannetx_pruned_ft6.yaml, checkpoint: runs/compress/plannetx_pruned_r13_ft5.pt,
+               out: runs/compress/plannetx_pruned_r13_ft6.pt}
+  - name: dagger7     # dagger6's model on its own states and in the training kinds close_follow and noisy_follow;
+    # plannetx's aggregations of those kinds (d13_cf, d14_cf, d14_nf: round 15 of configs/train/plannetx.yaml) join
+    aggregate:
+      - {out: data/dagger/dpr13g_pol, policy: plannetx, checkpoint: runs/compress/plannetx_pruned_r13_ft6.pt,
+         n_per_kind: 100, seed: 4500000, beta: 0, rng_seed: 45, workers: 2}
+      - {out: data/dagger/dpr13g_hard, policy: plannetx, checkpoint: runs/compress/plannetx_pruned_r13_ft6.pt,
+         kinds: "close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low,speed_limit_down",
+         n_per_kind: 150, seed: 4600000, beta: 0, rng_seed: 46, workers: 2}
+      - {out: data/dagger/dpr13g_tk, policy: plannetx, checkpoint: runs/compress/plannetx_pruned_r13_ft6.pt,
+         kinds: "close_follow,noisy_follow", n_per_kind: 300, seed: 4700000, beta: 0, rng_seed: 47, workers: 2}
+    compress: {recipe: configs/compress/plannetx_pruned_ft7.yaml, checkpoint: runs/compress/plannetx_pruned_r13_ft6.pt,
+               out: runs/compress/plannetx_pruned_r13_ft7.pt}
 export: plannetx_ros/models/plannetx_pruned.pt
