@@ -11,6 +11,8 @@ of d_s, d_v, d_a (core/evaluation/metrics.py:trajectory_distance), the v = 0 sto
 (events) and the share of plans whose status is not a success. ``--egos K``: also each CommonRoad file
 replayed with each of its first K recorded vehicles (by id) of at least 6 s as the ego (kind
 ``commonroad_egos``; ``load_commonroad(ego_id=...)``): real traffic beyond the files' planning problems.
+``--kind KIND``: N scenarios of one generated kind (``make_scenario(KIND, seed + i)``, e.g. a training
+kind, which the suite does not hold) instead of the suite's.
 """
 from __future__ import annotations
 
@@ -25,7 +27,7 @@ from plannetx_ros.core.config import OcpConfig
 from plannetx_ros.core.evaluation.metrics import trajectory_distance
 from plannetx_ros.core.planners import make_planner
 from plannetx_ros.core.scenarios.commonroad import load_commonroad, recorded_vehicles
-from plannetx_ros.core.scenarios.synthetic import synthetic_suite
+from plannetx_ros.core.scenarios.synthetic import GENERATED_KINDS, make_scenario, synthetic_suite
 from plannetx_ros.core.sim import run_closed_loop
 
 CR = Path(__file__).resolve().parents[2] / "shared" / "data" / "commonroad"
@@ -40,11 +42,18 @@ def main() -> int:
     ap.add_argument("--no-commonroad", action="store_true", help="leave out the CommonRoad files")
     ap.add_argument("--egos", type=int, default=0, help="per CommonRoad file, also replay it with each of its "
                     "first K recorded vehicles (>= 6 s) as the ego (default 0)")
+    ap.add_argument("--kind", default="", help=f"N scenarios of this kind from --seed on instead of the suite's "
+                    f"(one of {', '.join(GENERATED_KINDS)})")
     args = ap.parse_args()
     if args.egos < 0:
         ap.error("--egos must be >= 0")
+    if args.kind and args.kind not in GENERATED_KINDS:
+        ap.error(f"--kind must be one of {', '.join(GENERATED_KINDS)}, got {args.kind!r}")
     cfg = OcpConfig()
-    scenarios = synthetic_suite(args.n, seed=args.seed, cfg=cfg) if args.n else []
+    if args.kind:
+        scenarios = [make_scenario(args.kind, args.seed + i, cfg) for i in range(args.n)]
+    else:
+        scenarios = synthetic_suite(args.n, seed=args.seed, cfg=cfg) if args.n else []
     if CR.is_dir() and not args.no_commonroad:
         scenarios += load_commonroad(CR, cfg)
         for f in sorted(CR.glob("*.xml")) if args.egos else []:
