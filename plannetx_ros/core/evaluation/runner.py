@@ -242,7 +242,9 @@ def timing_pass(scenarios: Sequence[Scenario], planners: Sequence[str], cfg: Ocp
     reference saw (5 per scenario, spread over its steps, from scenarios spread over the suite), each
     timed ``reps`` times, the minimum kept; median and 95 % quantile over problems [ms]. Policy time =
     ``first_control`` where a planner has it (the learned ones), else the whole plan. MPCs are built
-    without warm start (independent problems)."""
+    without warm start (independent problems). The planners take turns problem by problem, so all of
+    them see the same machine state (its speed drifts 2x within minutes on a shared machine) and the
+    ratios between them are side by side."""
     from ..planners import make_planner
     from ..sim.closed_loop import ClosedLoopSim
 
@@ -271,12 +273,19 @@ def timing_pass(scenarios: Sequence[Scenario], planners: Sequence[str], cfg: Ocp
             best = min(best, time.perf_counter() - t0)
         return best
 
+    built = {name: make_planner(name, cfg, warm_start=False) if name.startswith("mpc") else make_planner(name, cfg)
+             for name in planners}
+    plan_t: dict[str, list[float]] = {name: [] for name in built}
+    pol_t: dict[str, list[float]] = {name: [] for name in built}
+    for q in problems:
+        for name, p in built.items():
+            plan_t[name].append(min_time(p.plan, q))
+            first = getattr(p, "first_control", None)
+            if first is not None:
+                pol_t[name].append(min_time(first, q))
     out = {}
-    for name in planners:
-        p = make_planner(name, cfg, warm_start=False) if name.startswith("mpc") else make_planner(name, cfg)
-        plan_t = [min_time(p.plan, q) for q in problems]
-        first = getattr(p, "first_control", None)
-        pol_t = [min_time(first, q) for q in problems] if first else plan_t
-        out[name] = {"planning": timing_stats(plan_t), "policy": timing_stats(pol_t), "instances": len(problems),
+    for name, p in built.items():
+        pol = pol_t[name] if getattr(p, "first_control", None) is not None else plan_t[name]
+        out[name] = {"planning": timing_stats(plan_t[name]), "policy": timing_stats(pol), "instances": len(problems),
                      "reps": reps}
     return out
