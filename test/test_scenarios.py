@@ -199,7 +199,8 @@ def test_noisy_follow_lead_is_recorded_with_ngsim_like_acceleration():
         rec.append(np.abs(tr.a))
         leaves += not tr.in_ego_lane[-1]
     a = np.concatenate(rec)
-    assert np.median(a) < 1.0 and 0.04 < np.mean(a > 2.5) < 0.2 and np.mean(a == NGSIM_A_CLIP) > 0.01
+    # the module docstring's figures (median 0.48 m/s^2, 8 % above 2.5 m/s^2, 3 % at the clip)
+    assert 0.3 < np.median(a) < 0.7 and 0.05 < np.mean(a > 2.5) < 0.12 and 0.015 < np.mean(a == NGSIM_A_CLIP) < 0.05
     assert 40 < leaves < 100                                                   # about a third leave the lane
     assert "noisy_follow" not in ALL_KINDS and "noisy_follow" not in suite_counts(1540)
 

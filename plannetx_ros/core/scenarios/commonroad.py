@@ -654,7 +654,7 @@ def recorded_vehicles(path: PathLike, min_duration_s: float = 0.0) -> list[int]:
             math.isfinite(min_duration_s) and min_duration_s >= 0):
         raise ValueError(f"min_duration_s must be a number >= 0 [s], got {min_duration_s!r}")
     files = _xml_files(path)
-    if len(files) != 1:
+    if Path(path).is_dir():
         raise ValueError(f"recorded_vehicles needs one CommonRoad XML file, got the folder {path}")
     cr, _ = _read(files[0])
     dt = float(cr.dt)

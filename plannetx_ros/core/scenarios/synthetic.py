@@ -40,8 +40,9 @@ so the suite's figures stay comparable):
   safety distance behind a recorded lead (ego 4..28 m/s, lead -3..+1 m/s of it) whose true motion
   holds accelerations for 0.5..2.5 s each (gentle, +-0.5 m/s^2, or up to -b..1.2 m/s^2 with b
   1.5..4; stopping at v = 0), and whose recorded acceleration, the one the prediction uses, is the
-  true one plus a noise of quiet stretches and bursts clipped to +-3.41 m/s^2, as in the NGSIM
-  recordings (median |a| 0.1 m/s^2, 10 % of the samples above 2.5 m/s^2, 5 % at the clip); with
+  true one plus a noise of quiet stretches and bursts clipped to +-3.41 m/s^2, NGSIM's clip (over
+  300 seeds: median |a| 0.48 m/s^2, 8 % of the samples above 2.5 m/s^2, 3 % at the clip; the
+  recorded cars of the shared US-101 files as the loader reads them: 0.09, 10 %, 5.5 %); with
   probability 1/3 the lead leaves the lane at 1..4 s.
 
 Every generated scenario is checked to leave a collision avoidable: where a car enters the ego's path
@@ -255,8 +256,8 @@ def _noisy_track(rng: np.random.Generator, s0: float, v0: float, t_end: float, b
     car stops at v = 0 rather than reverse); s and v integrate them exactly. The recorded ``a`` is
     the true one plus a noise that switches between a quiet regime (AR(1), correlation 0.8 per
     sample, standard deviation 0.1) and bursts (standard deviation 2.5; entered with probability
-    0.04 and left with 0.2 per sample), clipped to ``NGSIM_A_CLIP``: as in the NGSIM recordings,
-    where the median |a| is 0.1 m/s^2, 10 % of the samples exceed 2.5 m/s^2 and 5 % sit at the clip.
+    0.04 and left with 0.2 per sample), clipped to ``NGSIM_A_CLIP``: in the NGSIM recordings a few
+    per cent of the samples sit at the clip and most are quiet (figures in the module docstring).
     In the ego lane until ``t_leave`` (None: all along)."""
     dt = 0.1
     t = np.round(np.arange(0.0, t_end + 0.05, dt), 10)
