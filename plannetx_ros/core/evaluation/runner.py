@@ -275,17 +275,14 @@ def timing_pass(scenarios: Sequence[Scenario], planners: Sequence[str], cfg: Ocp
 
     built = {name: make_planner(name, cfg, warm_start=False) if name.startswith("mpc") else make_planner(name, cfg)
              for name in planners}
+    firsts = {name: getattr(p, "first_control", None) for name, p in built.items()}
     plan_t: dict[str, list[float]] = {name: [] for name in built}
     pol_t: dict[str, list[float]] = {name: [] for name in built}
     for q in problems:
         for name, p in built.items():
             plan_t[name].append(min_time(p.plan, q))
-            first = getattr(p, "first_control", None)
-            if first is not None:
-                pol_t[name].append(min_time(first, q))
-    out = {}
-    for name, p in built.items():
-        pol = pol_t[name] if getattr(p, "first_control", None) is not None else plan_t[name]
-        out[name] = {"planning": timing_stats(plan_t[name]), "policy": timing_stats(pol), "instances": len(problems),
-                     "reps": reps}
-    return out
+            if firsts[name] is not None:
+                pol_t[name].append(min_time(firsts[name], q))
+    return {name: {"planning": timing_stats(plan_t[name]),
+                   "policy": timing_stats(pol_t[name] if firsts[name] is not None else plan_t[name]),
+                   "instances": len(problems), "reps": reps} for name in built}
