@@ -157,7 +157,13 @@ def test_shipped_recipes_parse_and_export_their_model(name, monkeypatch):
     steps = Recipe.from_yaml(f"configs/train/{name}.yaml").steps
     assert steps[-1].kind == "export" and steps[-1].out == f"plannetx_ros/models/{name}.pt"
     trains = [s for s in steps if s.kind == "train"]
-    assert trains[-1].options["model"] == name and steps[-1].options["from"] == f"{trains[-1].out}/best.pt"
+    assert trains[-1].options["model"] == name
+    last = [s for s in steps if s.kind in ("train", "average")][-1]
+    if last.kind == "average":   # the export is an average of the last run and the model it started from
+        assert steps[-1].options["from"] == last.out
+        assert last.options["checkpoints"] == [trains[-1].options["init_from"], f"{trains[-1].out}/best.pt"]
+    else:
+        assert steps[-1].options["from"] == f"{trains[-1].out}/best.pt"
     # the first round starts from a checkpoint in the repository; later rounds from the previous round's best
     assert Path(trains[0].options["init_from"]).is_file()
     mine = [s for s in trains if s.options["model"] == name]
@@ -247,14 +253,14 @@ def test_compress_round_bad_input_is_one_line(tmp_path, monkeypatch, capsys):
          "recipe nope.yaml does not exist"),
         ({"rounds": [{"name": "a", "train": train,
                       "compress": {"recipe": "prune.yaml", "checkpoint": "x.pt", "out": "y.pt"}}]},
-         "has both a 'train' and a 'compress' section"),
+         "has sections ['train', 'compress']; a round does one of"),
         ({"rounds": [{"name": "a", "compress": {"recipe": "prune.yaml", "out": "y.pt"}}]},
          "missing or empty ['checkpoint']"),
         ({"rounds": [{"name": "a", "compress": {"recipe": "prune.yaml", "checkpoint": "x.pt", "out": "y"}}]},
          "ending in .pt"),
         ({"rounds": [{"name": "a", "compress": {"recipe": "typo.yaml", "checkpoint": "x.pt", "out": "y.pt"}}]},
          "recipe typo.yaml: "),
-        ({"rounds": [{"name": "a"}]}, "needs a 'train' section (TrainConfig fields) or a 'compress' section"),
+        ({"rounds": [{"name": "a"}]}, "needs a 'train' section (TrainConfig fields), a 'compress' section"),
     ]
     bad = _prune_recipe()
     bad["prune"]["gamma"] = "0.9"   # a string where a number is compared: one line, not a TypeError

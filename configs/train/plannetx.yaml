@@ -476,4 +476,64 @@ rounds:
       sampling: loss
       sampling_mix: 0.3
       drop_box_breaking: true
+  - name: round16     # round 15's model on its own states only, in larger numbers: every kind (750 per kind),
+    # the hard kinds (800 more), close_follow (900), noisy_follow (2400), a policy/MPC mixture (beta 0.3)
+    # and the MPC's own states, with the sampled data; 2 epochs from round 15 at width 384. The earlier
+    # rounds' aggregations are left out: they hold the states of earlier, worse policies, and DAgger
+    # labels the states the current policy visits. Validation on round 15's own states (val_pol15).
+    aggregate:
+      - {out: data/dagger/d15_pol, policy: plannetx, checkpoint: runs/plannetx_dagger15n/best.pt,
+         n_per_kind: 150, seed: 4800000, beta: 0, rng_seed: 48, workers: 2}
+      - {out: data/dagger/d15_hard, policy: plannetx, checkpoint: runs/plannetx_dagger15n/best.pt,
+         kinds: "close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low,speed_limit_down",
+         n_per_kind: 200, seed: 4900000, beta: 0, rng_seed: 49, workers: 2}
+      - {out: data/dagger/d15_nf, policy: plannetx, checkpoint: runs/plannetx_dagger15n/best.pt,
+         kinds: noisy_follow, n_per_kind: 800, seed: 5300000, beta: 0, rng_seed: 53, workers: 2}
+      - {out: data/dagger/d15_cf, policy: plannetx, checkpoint: runs/plannetx_dagger15n/best.pt,
+         kinds: close_follow, n_per_kind: 300, seed: 5200000, beta: 0, rng_seed: 52, workers: 2}
+      - {out: data/dagger/d15_mix, policy: plannetx, checkpoint: runs/plannetx_dagger15n/best.pt,
+         n_per_kind: 100, seed: 5400000, beta: 0.3, rng_seed: 54, workers: 2}
+      - {out: data/dagger/d15_mpc, policy: mpc, n_per_kind: 60, seed: 5500000, beta: 1, rng_seed: 55, workers: 2}
+      - {out: data/dagger/val_pol15, policy: plannetx, checkpoint: runs/plannetx_dagger15n/best.pt,
+         n_per_kind: 12, seed: 5600000, beta: 0, rng_seed: 56, workers: 2}
+      - {out: data/dagger/d15_polb, policy: plannetx, checkpoint: runs/plannetx_dagger15n/best.pt,
+         n_per_kind: 600, seed: 6000000, beta: 0, rng_seed: 60, workers: 2}
+      - {out: data/dagger/d15_hardb, policy: plannetx, checkpoint: runs/plannetx_dagger15n/best.pt,
+         kinds: "close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low,speed_limit_down",
+         n_per_kind: 600, seed: 6100000, beta: 0, rng_seed: 61, workers: 2}
+      - {out: data/dagger/d15_nfb, policy: plannetx, checkpoint: runs/plannetx_dagger15n/best.pt,
+         kinds: noisy_follow, n_per_kind: 1600, seed: 6200000, beta: 0, rng_seed: 62, workers: 2}
+      - {out: data/dagger/d15_cfb, policy: plannetx, checkpoint: runs/plannetx_dagger15n/best.pt,
+         kinds: close_follow, n_per_kind: 600, seed: 6300000, beta: 0, rng_seed: 63, workers: 2}
+    train:
+      init_from: runs/plannetx_dagger15n/best.pt
+      model: plannetx
+      train_data: data/dagger/d15_nfb,data/dagger/d15_nf,data/dagger/d15_cfb,data/dagger/d15_cf,data/dagger/d15_hardb,data/dagger/d15_hard,data/dagger/d15_polb,data/dagger/d15_pol,data/dagger/d15_mix,data/dagger/d15_mpc,data/wide/train,data/paper/train,data/paper/train
+      val_data: data/paper/val,data/wide/val,data/dagger/val_pol15
+      test_data: data/wide/test
+      out: runs/r16a
+      width: 384
+      depth: 3
+      lookahead: [1, 2, 3, 4, 6, 8, 10, 13, 16, 20, 25, 30]
+      project: true
+      lr: 0.0001
+      lr_final_factor: 0.06
+      batch_size: 256
+      epochs: 2
+      w_violation: 1.0
+      seed: 17
+      gamma: 0.8
+      threads: 1
+      ema: 0.999
+      sampling: loss
+      sampling_mix: 0.3
+      drop_box_breaking: true
+  - name: average16   # the weights of round 15 and round 16 averaged, half each (core/learning/average.py):
+    # round 16 alone is closer to the MPC in real traffic but farther on `stop_and_go`; the average keeps
+    # both gains (BENCHMARKS.md, "Training rounds"; weights 0.35 and 0.65 measured alike)
+    average:
+      checkpoints: [runs/plannetx_dagger15n/best.pt, runs/r16a/best.pt]
+      weights: [0.5, 0.5]
+      out: runs/plannetx_avg16.pt
+      test_data: data/wide/test
 export: plannetx_ros/models/plannetx.pt

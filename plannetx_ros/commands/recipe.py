@@ -6,7 +6,8 @@ exists with the step's options and is complete is skipped, a partial one is resu
 made with other options stops the recipe with one line naming it (nothing is deleted; an export over
 a different file needs ``--overwrite``). The dataset and aggregate steps are the commands of the same
 names with the options written in the recipe (their defaults otherwise), the train steps are
-`plannetx-ros train` on the round's TrainConfig, the compress steps `plannetx-ros compress`.
+`plannetx-ros train` on the round's TrainConfig, the compress steps `plannetx-ros compress`, the average
+steps ``core.learning.average.average_checkpoints``.
 """
 from __future__ import annotations
 
@@ -112,6 +113,11 @@ def _plan(recipe: Any, overwrite: bool) -> list[tuple[Any, Any, str, Any]]:
             line = f"plannetx-ros compress {o['recipe']} {o['checkpoint']} {step.out} ({step.round}: {o['method']})"
             plan.append((step, status, line, ("compress", argparse.Namespace(
                 recipe=o["recipe"], checkpoint=o["checkpoint"], out=step.out, overwrite=False))))
+        elif step.kind == "average":
+            o = step.options
+            status = rc.average_status(step)
+            pairs = ", ".join(f"{c} x {w:.3g}" for c, w in zip(o["checkpoints"], o["weights"]))
+            plan.append((step, status, f"average {pairs} -> {step.out} ({step.round})", ("average", step)))
         else:
             status = rc.export_status(step.options["from"], step.out)
             if status.state == "mismatch" and overwrite:
@@ -181,6 +187,12 @@ def run(args: argparse.Namespace) -> int:
             run_training(what, progress=not args.no_progress)
         elif kind == "compress":
             compress_cmd.run(what)
+        elif kind == "average":
+            from ..core.learning.average import average_checkpoints
+
+            average_checkpoints(what.options["checkpoints"], what.options["weights"], what.out,
+                                what.options.get("test_data", ""))
+            print(f"averaged {what.out}", flush=True)
         else:
             _export(what.options["from"], what.out)
         print(f"== step {i + 1}/{len(plan)} done in {time.perf_counter() - t0:.0f} s", flush=True)

@@ -15,7 +15,9 @@ A recipe file (``configs/train/<name>.yaml``)::
       - name: pruned           # a round compresses instead of training: `plannetx-ros compress RECIPE CHECKPOINT OUT`
         compress: {recipe: configs/compress/plannetx_pruned.yaml, checkpoint: plannetx_ros/models/plannetx.pt,
                    out: runs/compress/plannetx_pruned_r13.pt}
-    export: plannetx_ros/models/plannetx.pt   # the last round's best.pt (or compress OUT) + .json are copied here
+      - name: average          # or averages the weights of checkpoints of one architecture (core/learning/average.py)
+        average: {checkpoints: [runs/r0/best.pt, runs/r1/best.pt], weights: [0.5, 0.5], out: runs/avg.pt}
+    export: plannetx_ros/models/plannetx.pt   # the last round's best.pt (or compress / average OUT) + .json go here
     requires: configs/train/plannetx.yaml     # optional: that recipe's steps (not its export) run first
 
 The steps run in that order (datasets, then per round its aggregations and its training, then the
@@ -42,7 +44,8 @@ What "the step's options" means per kind: a dataset split's manifest (split, see
 sampler options, OcpConfig hash); an aggregation's manifest (``AggregateConfig``, the policy backend
 and its checkpoint path); a training run's ``train_config.json`` (``TrainConfig`` without
 ``time_budget_s`` and ``stop_after``, which say where a run stops, not what it computes); an export's
-bytes against the run's ``best.pt``. Two recorded facts cannot be compared and are reported as notes
+bytes against the run's ``best.pt``; an average's recorded sources (paths and weights; a source that
+exists must still hold the recorded bytes). Two recorded facts cannot be compared and are reported as notes
 instead of refusals: a complete dataset made by another version of the sampler source (the
 fingerprint guards the resumption of partial data, see ``dataset.sampler_fingerprint``), and an
 aggregation made with the default checkpoint (recorded as ``shipped``: which file that was at the time
@@ -66,11 +69,13 @@ from .artefact import file_sha256
 from .compress_recipe import CompressRecipe
 from .train import TrainConfig
 
-STEP_KINDS = ("dataset", "aggregate", "train", "compress", "export")
+STEP_KINDS = ("dataset", "aggregate", "train", "compress", "average", "export")
 STATES = ("done", "resume", "todo", "mismatch")
 _TOP = ("requires", "datasets", "rounds", "export")
-_ROUND = ("name", "aggregate", "train", "compress")
+_ROUND = ("name", "aggregate", "train", "compress", "average")
+_MAKES = ("train", "compress", "average")   # a round does exactly one of these
 _COMPRESS = ("recipe", "checkpoint", "out")
+_AVERAGE = ("checkpoints", "weights", "out", "test_data")
 # TrainConfig fields that say where a run stops, not what it computes (train.py: resume)
 _FREE = ("time_budget_s", "stop_after")
 
@@ -145,14 +150,18 @@ class Recipe:
             names.add(name)
             for j, opts in enumerate(rnd.get("aggregate") or []):
                 steps.append(Step("aggregate", _out_of(p, f"rounds[{i}].aggregate[{j}]", opts), dict(opts), name))
-            if "train" in rnd and "compress" in rnd:
-                raise ValueError(f"{p}: rounds[{i}] ({name}) has both a 'train' and a 'compress' section; "
-                                 "a round does one of them")
-            if "train" not in rnd and "compress" not in rnd:
-                raise ValueError(f"{p}: rounds[{i}] ({name}) needs a 'train' section (TrainConfig fields) "
-                                 "or a 'compress' section ({recipe, checkpoint, out})")
+            makes = [k for k in _MAKES if k in rnd]
+            if len(makes) > 1:
+                raise ValueError(f"{p}: rounds[{i}] ({name}) has sections {makes}; a round does one of {list(_MAKES)}")
+            if not makes:
+                raise ValueError(f"{p}: rounds[{i}] ({name}) needs a 'train' section (TrainConfig fields), "
+                                 "a 'compress' section ({recipe, checkpoint, out}) or an 'average' section "
+                                 "({checkpoints, weights, out})")
             if "compress" in rnd:
                 steps.append(compress_step_of(rnd["compress"], f"{p}: rounds[{i}] ({name}).compress", name))
+                continue
+            if "average" in rnd:
+                steps.append(average_step_of(rnd["average"], f"{p}: rounds[{i}] ({name}).average", name))
                 continue
             if not isinstance(rnd.get("train"), dict):
                 raise ValueError(f"{p}: rounds[{i}] ({name}).train must be a mapping of TrainConfig fields")
@@ -162,7 +171,7 @@ class Recipe:
             dst = data["export"]
             if not isinstance(dst, str) or not dst.endswith(".pt"):
                 raise ValueError(f"{p}: 'export' must be the destination checkpoint path (…/<name>.pt), got {dst!r}")
-            last = next(s for s in reversed(steps) if s.kind in ("train", "compress"))
+            last = next(s for s in reversed(steps) if s.kind in _MAKES)
             src = str(Path(last.out) / "best.pt") if last.kind == "train" else last.out
             steps.append(Step("export", dst, {"from": src}, last.round))
         steps = _needed(steps, n_required)
@@ -183,6 +192,8 @@ def step_inputs(step: Step) -> list[str]:
         return [str(o["checkpoint"])] if o.get("checkpoint") else []
     if step.kind == "compress":
         return [o["checkpoint"], *compress_recipe_of(step).data_folders()]
+    if step.kind == "average":
+        return list(o["checkpoints"]) + ([o["test_data"]] if o.get("test_data") else [])
     if step.kind == "export":
         return [o["from"]]
     return []
@@ -244,6 +255,60 @@ def compress_step_of(section: Any, where: str, round_name: str) -> Step:
         raise ValueError(f"{where}: {exc}") from None
     return Step("compress", section["out"], {"recipe": section["recipe"], "checkpoint": section["checkpoint"],
                                              "method": crec.method, "stages": crec.records()}, round_name)
+
+
+def average_step_of(section: Any, where: str, round_name: str) -> Step:
+    """The Step of a round's ``average`` section: ``checkpoints`` (two or more paths), ``weights`` (one
+    per checkpoint, scaled to sum 1; ``average.normalized_weights``), ``out`` (a .pt path) and optional
+    ``test_data`` (a split folder the average is evaluated on, recorded as a run's test metrics)."""
+    from .average import normalized_weights
+
+    if not isinstance(section, dict):
+        raise ValueError(f"{where} must be a mapping with keys {list(_AVERAGE)}, got {section!r}")
+    bad = sorted(set(section) - set(_AVERAGE))
+    if bad:
+        raise ValueError(f"{where}: unknown key(s) {bad}; valid keys: {list(_AVERAGE)}")
+    ckpts, out = section.get("checkpoints"), section.get("out")
+    if not isinstance(ckpts, list) or len(ckpts) < 2 or not all(isinstance(c, str) and c for c in ckpts):
+        raise ValueError(f"{where}: 'checkpoints' must be a list of two or more checkpoint paths, got {ckpts!r}")
+    if not isinstance(out, str) or not out.endswith(".pt"):
+        raise ValueError(f"{where}: 'out' must be a checkpoint path ending in .pt, got {out!r}")
+    weights = section.get("weights")
+    if not isinstance(weights, list) or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                for x in weights):
+        raise ValueError(f"{where}: 'weights' must be a list of numbers, one per checkpoint, got {weights!r}")
+    w = normalized_weights(weights, len(ckpts), where)
+    test = section.get("test_data", "")
+    if not isinstance(test, str):
+        raise ValueError(f"{where}: 'test_data' must be a split folder path, got {test!r}")
+    return Step("average", out, {"checkpoints": list(ckpts), "weights": w, "test_data": test}, round_name)
+
+
+def average_status(step: Step) -> Status:
+    """The state of an ``average`` step: ``done`` when ``out`` records the same sources (paths and
+    weights) and each source that exists still has the recorded bytes; ``mismatch`` otherwise."""
+    from .checkpoint import read_checkpoint
+
+    out = Path(step.out)
+    if not out.exists():
+        return Status("todo", f"{out}: not averaged yet")
+    try:
+        metrics = read_checkpoint(out).get("metrics", {})
+    except ValueError as exc:
+        return Status("mismatch", str(exc))
+    rec = metrics.get("average")
+    if step.options.get("test_data") and "test" not in metrics:
+        return Status("mismatch", f"{out} has no test metrics, the recipe asks them on {step.options['test_data']}")
+    if not isinstance(rec, list):
+        return Status("mismatch", f"{out} exists and is not an averaged checkpoint")
+    have = [(r.get("path"), round(float(r.get("weight", -1)), 9)) for r in rec]
+    want = [(c, round(w, 9)) for c, w in zip(step.options["checkpoints"], step.options["weights"])]
+    if have != want:
+        return Status("mismatch", f"{out}: averaged from {have}, the recipe asks {want}")
+    for r in rec:
+        if Path(r["path"]).exists() and file_sha256(r["path"]) != r.get("sha256"):
+            return Status("mismatch", f"{out}: its source {r['path']} has changed since it was averaged")
+    return Status("done", f"{out}: averaged from the same sources and weights")
 
 
 def train_config_of(section: dict, where: str) -> TrainConfig:
