@@ -78,8 +78,8 @@ def test_learned_start_keeps_the_cold_optimum_with_fewer_iterations(learned, cha
             # with them, so 1e-5 relative is the solver's tolerance there (metres of terminal s)
             assert rel <= 1e-4, (rel, a.status, b.status)
     assert compared >= 10, compared
-    # fewer IPM iterations in all: 0.85x on these few problems with the shipped round 15, 0.60x of
-    # the mean on 2000 closed-loop problems (BENCHMARKS.md, "MPC warm start from the learned plan")
+    # fewer IPM iterations in all: about 0.85x on these few problems, about 0.6x of the mean on 2000
+    # closed-loop problems (BENCHMARKS.md, "MPC warm start from the learned plan")
     assert it_guess < 0.9 * it_cold, (it_guess, it_cold)
 
 

@@ -43,12 +43,6 @@ def normalized_weights(weights: Sequence[float], n: int, where: str = "average")
     return [x / total for x in w]
 
 
-def average_record(sources: Sequence[str], weights: Sequence[float]) -> list[dict[str, Any]]:
-    """What an averaged checkpoint records of its sources: path, SHA-256 and normalised weight each."""
-    w = normalized_weights(weights, len(sources))
-    return [{"path": str(p), "sha256": file_sha256(p), "weight": wi} for p, wi in zip(sources, w)]
-
-
 def average_checkpoints(sources: Sequence[str], weights: Sequence[float], out: str | Path,
                         test_data: str = "") -> dict[str, Any]:
     """Write to ``out`` the checkpoint whose parameters are the weighted mean of ``sources``' (two or
@@ -79,8 +73,9 @@ def average_checkpoints(sources: Sequence[str], weights: Sequence[float], out: s
     averaged = AveragedModel(models[0], avg_fn=weighted, use_buffers=False)
     for model in models:   # the first update copies its parameters (n_averaged is 0), the later ones average
         averaged.update_parameters(model)
-    record = average_record(sources, w)
-    metrics: dict[str, Any] = {"average": record}
+    # what the average records of its sources (what the recipe's average_status compares)
+    metrics: dict[str, Any] = {"average": [{"path": str(p), "sha256": file_sha256(p), "weight": wi}
+                                           for p, wi in zip(sources, w)]}
     cfg = OcpConfig.from_dict(first["ocp_config"])
     dataset: dict[str, Any] = {"sources": [p.get("dataset") or {} for p in payloads]}
     if test_data:

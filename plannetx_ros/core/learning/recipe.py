@@ -66,6 +66,8 @@ from ..config import OcpConfig
 from . import dataset as ds
 from .aggregate import AggregateConfig
 from .artefact import file_sha256
+from .average import normalized_weights
+from .checkpoint import read_checkpoint
 from .compress_recipe import CompressRecipe
 from .train import TrainConfig
 
@@ -261,8 +263,6 @@ def average_step_of(section: Any, where: str, round_name: str) -> Step:
     """The Step of a round's ``average`` section: ``checkpoints`` (two or more paths), ``weights`` (one
     per checkpoint, scaled to sum 1; ``average.normalized_weights``), ``out`` (a .pt path) and optional
     ``test_data`` (a split folder the average is evaluated on, recorded as a run's test metrics)."""
-    from .average import normalized_weights
-
     if not isinstance(section, dict):
         raise ValueError(f"{where} must be a mapping with keys {list(_AVERAGE)}, got {section!r}")
     bad = sorted(set(section) - set(_AVERAGE))
@@ -287,8 +287,6 @@ def average_step_of(section: Any, where: str, round_name: str) -> Step:
 def average_status(step: Step) -> Status:
     """The state of an ``average`` step: ``done`` when ``out`` records the same sources (paths and
     weights) and each source that exists still has the recorded bytes; ``mismatch`` otherwise."""
-    from .checkpoint import read_checkpoint
-
     out = Path(step.out)
     if not out.exists():
         return Status("todo", f"{out}: not averaged yet")
