@@ -164,11 +164,20 @@ def test_shipped_recipes_parse_and_export_their_model(name, monkeypatch):
         assert last.options["checkpoints"] == [trains[-1].options["init_from"], f"{trains[-1].out}/best.pt"]
     else:
         assert steps[-1].options["from"] == f"{trains[-1].out}/best.pt"
-    # the first round starts from a checkpoint in the repository; later rounds from the previous round's best
+    # the first round starts from a checkpoint in the repository; later rounds from the latest model: the
+    # previous round's best or the average made after it; an average averages models made before it
     assert Path(trains[0].options["init_from"]).is_file()
-    mine = [s for s in trains if s.options["model"] == name]
-    for prev, nxt in zip(mine, mine[1:]):
-        assert nxt.options["init_from"] == f"{prev.out}/best.pt"
+    latest, made = None, set()
+    for st in steps:
+        if st.kind == "train" and st.options["model"] == name:
+            if latest is not None:
+                assert st.options["init_from"] == latest
+            latest = f"{st.out}/best.pt"
+            made.add(latest)
+        elif st.kind == "average":
+            assert set(st.options["checkpoints"]) <= made
+            latest = st.out
+            made.add(latest)
 
 
 def _prune_recipe(lr: float = 0.001) -> dict:

@@ -29,6 +29,8 @@ datasets:
   - {out: data/paper, train: 100000, val: 10000, test: 10000, shard_size: 2000, seed: 0, overspeed: true, workers: 2}
   - {out: data/wide, train: 76000, val: 5000, test: 10000, shard_size: 2000, seed: 1, overspeed: true,
      widened: true, slack_keep: 2.0, workers: 2}
+  # more of the paper's distribution, new draws (seed 2), for the rounds from 18 on
+  - {out: data/paper2, train: 200000, splits: train, shard_size: 2000, seed: 2, overspeed: true, workers: 2}
 rounds:
   - name: round1      # the paper-distribution model on the first closed-loop data, 3 epochs of a 6-epoch schedule
     aggregate:
@@ -535,5 +537,58 @@ rounds:
       checkpoints: [runs/plannetx_dagger15n/best.pt, runs/r16a/best.pt]
       weights: [0.5, 0.5]
       out: runs/plannetx_avg16.pt
+      test_data: data/wide/test
+  - name: round18     # the shipped model of average16 on its own states (every kind 300, the hard kinds 300 more,
+    # noisy_follow 1200, counted twice, close_follow 450), with round 16's and round 15's larger aggregations,
+    # the MPC's own states, the widened data and 300 000 instances of the paper's distribution (data/paper2
+    # is new data, not a second copy); 2 epochs from average16 at width 384.
+    aggregate:
+      - {out: data/dagger/da16_pol, policy: plannetx, checkpoint: runs/plannetx_avg16.pt,
+         n_per_kind: 300, seed: 7000000, beta: 0, rng_seed: 70, workers: 2}
+      - {out: data/dagger/val_pola16, policy: plannetx, checkpoint: runs/plannetx_avg16.pt,
+         n_per_kind: 12, seed: 7400000, beta: 0, rng_seed: 74, workers: 2}
+      - {out: data/dagger/da16_hard, policy: plannetx, checkpoint: runs/plannetx_avg16.pt,
+         kinds: "close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low,speed_limit_down",
+         n_per_kind: 300, seed: 7100000, beta: 0, rng_seed: 71, workers: 2}
+      - {out: data/dagger/da16_nf, policy: plannetx, checkpoint: runs/plannetx_avg16.pt,
+         kinds: noisy_follow, n_per_kind: 1200, seed: 7200000, beta: 0, rng_seed: 72, workers: 2}
+      - {out: data/dagger/da16_cf, policy: plannetx, checkpoint: runs/plannetx_avg16.pt,
+         kinds: close_follow, n_per_kind: 450, seed: 7300000, beta: 0, rng_seed: 73, workers: 2}
+      - {out: data/dagger/d16_pol, policy: plannetx, checkpoint: runs/r16a/best.pt,
+         n_per_kind: 300, seed: 6500000, beta: 0, rng_seed: 65, workers: 2}
+      - {out: data/dagger/d16_sg, policy: plannetx, checkpoint: runs/r16a/best.pt,
+         kinds: stop_and_go, n_per_kind: 800, seed: 6600000, beta: 0, rng_seed: 66, workers: 2}
+      - {out: data/dagger/d16_nf, policy: plannetx, checkpoint: runs/r16a/best.pt,
+         kinds: noisy_follow, n_per_kind: 600, seed: 6700000, beta: 0, rng_seed: 67, workers: 2}
+    train:
+      init_from: runs/plannetx_avg16.pt
+      model: plannetx
+      train_data: data/dagger/da16_nf,data/dagger/da16_nf,data/dagger/da16_cf,data/dagger/da16_hard,data/dagger/da16_pol,data/dagger/d16_pol,data/dagger/d16_nf,data/dagger/d16_sg,data/dagger/d15_nfb,data/dagger/d15_cfb,data/dagger/d15_hardb,data/dagger/d15_mpc,data/wide/train,data/paper/train,data/paper2/train
+      val_data: data/paper/val,data/wide/val,data/dagger/val_pola16
+      test_data: data/wide/test
+      out: runs/r18
+      width: 384
+      depth: 3
+      lookahead: [1, 2, 3, 4, 6, 8, 10, 13, 16, 20, 25, 30]
+      project: true
+      lr: 0.0001
+      lr_final_factor: 0.06
+      batch_size: 256
+      epochs: 2
+      w_violation: 1.0
+      seed: 19
+      gamma: 0.8
+      threads: 2
+      ema: 0.999
+      sampling: loss
+      sampling_mix: 0.3
+      drop_box_breaking: true
+  - name: average18   # average16 and round 18 averaged, 0.3 / 0.7 (core/learning/average.py): round 18 alone is
+    # closer to the MPC in real traffic and open loop, farther on `speed_limit_up` and `multi_cut_in`; the
+    # average keeps most of the first and about half of the second (BENCHMARKS.md, "Training rounds")
+    average:
+      checkpoints: [runs/plannetx_avg16.pt, runs/r18/best.pt]
+      weights: [0.3, 0.7]
+      out: runs/plannetx_avg18.pt
       test_data: data/wide/test
 export: plannetx_ros/models/plannetx.pt
