@@ -538,10 +538,11 @@ rounds:
       weights: [0.5, 0.5]
       out: runs/plannetx_avg16.pt
       test_data: data/wide/test
-  - name: round18     # the shipped model of average16 on its own states (every kind 300, the hard kinds 300 more,
-    # noisy_follow 1200, counted twice, close_follow 450), with round 16's and round 15's larger aggregations,
-    # the MPC's own states, the widened data and 300 000 instances of the paper's distribution (data/paper2
-    # is new data, not a second copy); 2 epochs from average16 at width 384.
+  - name: round18     # average16's model on its own states (every kind 300, the hard kinds 300 more, noisy_follow
+    # 1200, counted twice, close_follow 450), with round 16's own states (d16_*: aggregations of a round 17
+    # that is not shipped), round 15's larger aggregations, the MPC's own states, the widened data and 300 000
+    # instances of the paper's distribution (data/paper2 is new draws, not a second copy of data/paper);
+    # 2 epochs from average16 at width 384.
     aggregate:
       - {out: data/dagger/da16_pol, policy: plannetx, checkpoint: runs/plannetx_avg16.pt,
          n_per_kind: 300, seed: 7000000, beta: 0, rng_seed: 70, workers: 2}
@@ -584,8 +585,8 @@ rounds:
       sampling_mix: 0.3
       drop_box_breaking: true
   - name: average18   # average16 and round 18 averaged, 0.3 / 0.7 (core/learning/average.py): round 18 alone is
-    # closer to the MPC in real traffic and open loop, farther on `speed_limit_up` and `multi_cut_in`; the
-    # average keeps most of the first and about half of the second (BENCHMARKS.md, "Training rounds")
+    # closer to the MPC in real traffic and open loop and farther on `speed_limit_up` and `multi_cut_in`; the
+    # average keeps most of the real-traffic gain and half of the synthetic loss (BENCHMARKS.md, "Training rounds")
     average:
       checkpoints: [runs/plannetx_avg16.pt, runs/r18/best.pt]
       weights: [0.3, 0.7]
