@@ -295,3 +295,24 @@ def test_the_shipped_pruned_recipe_chains_its_rounds(monkeypatch):
         assert any(s.options["checkpoint"] == prev.out for s in own)
     assert steps[-1].kind == "export" and steps[-1].out == "plannetx_ros/models/plannetx_pruned.pt"
     assert steps[-1].options["from"] == comps[-1].out
+
+
+def test_an_average_made_before_its_source_was_retrained_is_checked_again(tmp_path, monkeypatch, capsys):
+    """An average "done" at planning time whose source an earlier step of the same invocation retrains (the
+    last round resumed past its stop_after) is checked again when its turn comes, and refused: it no longer
+    averages the bytes it records."""
+    monkeypatch.chdir(tmp_path)
+
+    def with_average(stop_after: int) -> dict:
+        recipe = _recipe(stop_after=stop_after)
+        recipe["rounds"].append({"name": "avg", "average": {"checkpoints": ["runs/r0/best.pt", "runs/r1/best.pt"],
+                                                            "weights": [1, 1], "out": "runs/avg.pt"}})
+        return recipe
+
+    assert main(["recipe", _write(tmp_path / "a.yaml", with_average(1)), "--no-progress"]) == 0
+    capsys.readouterr()
+    before = (tmp_path / "runs/avg.pt").read_bytes()
+    assert main(["recipe", _write(tmp_path / "b.yaml", with_average(2)), "--no-progress"]) == 2
+    captured = capsys.readouterr()
+    assert "== step 4/6 done" in captured.out and "has changed since it was averaged" in captured.err
+    assert (tmp_path / "runs/avg.pt").read_bytes() == before

@@ -167,13 +167,13 @@ def run(args: argparse.Namespace) -> int:
         return 0
     t_all = time.perf_counter()
     for i, (_step, status, line, (kind, what)) in enumerate(plan):
-        if kind == "export":
-            # the run it copies may have been trained by an earlier step of this invocation, so its state
-            # at planning time ("done": the same bytes) says nothing about the state now
-            from ..core.learning.recipe import export_status
+        if kind in ("export", "average"):
+            # their state compares bytes an earlier step of this invocation may have just made (the run an
+            # export copies, the sources an average records), so the state at planning time says nothing now
+            from ..core.learning import recipe as rc
 
-            status = export_status(what.options["from"], what.out)
-            if status.state == "mismatch" and not args.overwrite:
+            status = rc.export_status(what.options["from"], what.out) if kind == "export" else rc.average_status(what)
+            if status.state == "mismatch" and (kind == "average" or not args.overwrite):
                 raise ValueError(f"step {i + 1} refused: {status.why}")
         if status.state == "done":
             continue
