@@ -12,10 +12,11 @@
 # (their headers say what each does):
 #   prune      configs/compress/plannetx_pruned.yaml: 4 pruning steps on sampled paper-distribution data,
 #              then 3 epochs on all the data of the parent's last round;
-#   dagger1-7  configs/compress/plannetx_pruned_ft{,2,3,4,5,6,7}.yaml: a DAgger round of the pruned model
+#   dagger1-8  configs/compress/plannetx_pruned_ft{,2,3,4,5,6,7,8}.yaml: a DAgger round of the pruned model
 #              each (it drives the scenario kinds from perturbed starts, the MPC labels every visited
 #              problem), 2 epochs on its own states (twice), the earlier rounds' and all the data before;
-#              dagger7 adds the training kinds close_follow and noisy_follow.
+#              dagger7 adds the training kinds close_follow and noisy_follow; dagger8 trains on plannetx's
+#              aggregations of rounds 16 and 18 in place of the earlier rounds' (`requires`: their steps).
 # The aggregation dpr13b_* was collected with the then-shipped plannetx_ros/models/plannetx_pruned.pt,
 # the same weights as runs/compress/plannetx_pruned_r13_ft.pt (state_dicts equal); its manifest names
 # the latter, as this recipe does.
@@ -95,4 +96,16 @@ rounds:
          kinds: "close_follow,noisy_follow", n_per_kind: 300, seed: 4700000, beta: 0, rng_seed: 47, workers: 2}
     compress: {recipe: configs/compress/plannetx_pruned_ft7.yaml, checkpoint: runs/compress/plannetx_pruned_r13_ft6.pt,
                out: runs/compress/plannetx_pruned_r13_ft7.pt}
+  - name: dagger8     # dagger7's model on its own states (the training kinds among them); with plannetx's
+    # aggregations of rounds 16 and 18 (the states of its models) in place of the earlier rounds'
+    aggregate:
+      - {out: data/dagger/dpr13h_pol, policy: plannetx, checkpoint: runs/compress/plannetx_pruned_r13_ft7.pt,
+         n_per_kind: 200, seed: 8600000, beta: 0, rng_seed: 86, workers: 2}
+      - {out: data/dagger/dpr13h_hard, policy: plannetx, checkpoint: runs/compress/plannetx_pruned_r13_ft7.pt,
+         kinds: "close_start,cut_out,cut_in,multi_cut_in,speed_limit_up,over_limit,speed_limit_low,speed_limit_down",
+         n_per_kind: 200, seed: 8700000, beta: 0, rng_seed: 87, workers: 2}
+      - {out: data/dagger/dpr13h_tk, policy: plannetx, checkpoint: runs/compress/plannetx_pruned_r13_ft7.pt,
+         kinds: "close_follow,noisy_follow", n_per_kind: 400, seed: 8800000, beta: 0, rng_seed: 88, workers: 2}
+    compress: {recipe: configs/compress/plannetx_pruned_ft8.yaml, checkpoint: runs/compress/plannetx_pruned_r13_ft7.pt,
+               out: runs/compress/plannetx_pruned_r13_ft8.pt}
 export: plannetx_ros/models/plannetx_pruned.pt
