@@ -1,4 +1,4 @@
-# Recipe of the shipped `plannetx_pruned` (l1-structured pruning of the shipped `plannetx` to 90 % of its
+# Recipe of the shipped `plannetx_pruned` (l1-structured pruning of `plannetx`'s round 13 to 90 % of its
 # policy parameters removed, width 74; BENCHMARKS.md, Compression). The file is the whole derivation;
 # from a clean clone:
 #
