@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
+from types import SimpleNamespace
 
 import pytest
 
@@ -51,6 +53,45 @@ def test_switch_reason_codes_drive_the_retry():
     assert switch.reason_code("retry in a moment") is None and not switch.should_retry(False, "retry in a moment")
     with pytest.raises(ValueError, match="building, rejected"):
         switch.switch_reason("later", "x")
+
+
+class _Answer:
+    """A set_parameters future: answered (with a SetParametersResult-like result) or never."""
+
+    def __init__(self, successful=None, reason=""):
+        self.answered = successful is not None
+        self._result = SimpleNamespace(results=[SimpleNamespace(successful=successful, reason=reason)])
+
+    def done(self):
+        return self.answered
+
+    def result(self):
+        return self._result
+
+
+def test_request_switch_sends_again_a_request_left_unanswered_and_retries_while_building():
+    building = switch.switch_reason(switch.BUILDING, "planner 'plannetx' is being built")
+    answers = iter([_Answer(), _Answer(False, building), _Answer(True, "")])   # lost, building, accepted
+    sent, waits = [], []
+
+    def send():
+        sent.append(next(answers))
+        return sent[-1]
+
+    ok, reason = switch.request_switch(send, lambda fut, s: waits.append(s), timeout=5.0, resend_s=0.01)
+    assert (ok, reason) == (True, "") and len(sent) == 3
+    assert all(0 < s <= 0.01 for s in waits)   # each request is waited for resend_s at most
+
+
+def test_request_switch_gives_up_at_the_timeout_naming_the_node_and_keeps_a_rejection():
+    sent = []
+    with pytest.raises(ValueError, match=r"^/plannetx/planner did not answer the parameter request within 0.05 s$"):
+        switch.request_switch(lambda: sent.append(_Answer()) or sent[-1], lambda fut, s: time.sleep(s),
+                              timeout=0.05, who="/plannetx/planner", resend_s=0.01)
+    assert len(sent) >= 2   # sent again before giving up
+    rejected = switch.switch_reason(switch.REJECTED, "unknown planner 'x'")
+    answer = switch.request_switch(lambda: _Answer(False, rejected), lambda fut, s: None, timeout=5.0)
+    assert answer == (False, rejected)   # a rejection is the answer, not retried
 
 
 def test_launch_file_and_installed_params_follow_the_contract():

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import os
 import threading
-import time
 from typing import Any, Callable, Optional
 
 import rclpy
@@ -14,7 +13,7 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.signals import SignalHandlerOptions
 
-from msg_adapters.switch import should_retry
+from msg_adapters.switch import request_switch
 from msg_adapters.topics import PLANNER_NODE_FQN
 
 
@@ -51,17 +50,11 @@ class RosClient:
 
     def set_planner(self, name: str, timeout: float = 20.0, parameter: str = "planner") -> tuple[bool, str]:
         """Set ``parameter`` (``planner``, or the ``prepare_planner`` probe) to ``name``; retries while the
-        planner answers that the backend is still being built, until ``timeout``."""
-        deadline = time.monotonic() + timeout
-        while True:
-            fut = self.param_client(timeout=timeout).set_parameters([Parameter(parameter, Parameter.Type.STRING, name)])
-            self.spin_until(fut.done, max(deadline - time.monotonic(), 0.1))
-            if not fut.done():
-                raise ValueError("planner did not answer the parameter request")
-            r = fut.result().results[0]
-            if not should_retry(r.successful, r.reason) or time.monotonic() > deadline:
-                return bool(r.successful), str(r.reason)
-            time.sleep(0.1)
+        planner answers that the backend is still being built and sends again a request left unanswered
+        (``msg_adapters.switch.request_switch``), until ``timeout``."""
+        client = self.param_client(timeout=timeout)
+        return request_switch(lambda: client.set_parameters([Parameter(parameter, Parameter.Type.STRING, name)]),
+                              lambda fut, s: self.spin_until(fut.done, s), timeout, who="the planner node")
 
     def close(self) -> None:
         self.executor.shutdown()

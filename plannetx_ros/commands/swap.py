@@ -3,9 +3,8 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
 
-from msg_adapters.switch import should_retry
+from msg_adapters.switch import request_switch
 from msg_adapters.topics import PLANNER_NODE_FQN
 
 
@@ -28,19 +27,12 @@ def set_planner(name: str, domain_id: int, node: str = PLANNER_NODE_FQN, timeout
         client = AsyncParameterClient(n, node)
         if not client.wait_for_services(timeout_sec=timeout):
             raise ValueError(f"no parameter services of {node} in ROS domain {domain_id} within {timeout:g} s")
-        deadline = time.monotonic() + timeout
-        while True:
-            fut = client.set_parameters([Parameter("planner", Parameter.Type.STRING, name)])
-            ex.spin_until_future_complete(fut, timeout_sec=max(deadline - time.monotonic(), 0.1))
-            if not fut.done():
-                raise ValueError(f"{node} did not answer within {timeout:g} s")
-            result = fut.result().results[0]
-            # the planner builds a backend in the background and asks to retry meanwhile
-            if not should_retry(result.successful, result.reason) or time.monotonic() > deadline:
-                break
-            time.sleep(0.1)
+        # the planner builds a backend in the background and asks to retry meanwhile; a lost response
+        # is asked again (msg_adapters.switch.request_switch)
+        answer = request_switch(lambda: client.set_parameters([Parameter("planner", Parameter.Type.STRING, name)]),
+                                lambda fut, s: ex.spin_until_future_complete(fut, timeout_sec=s), timeout, who=node)
         n.destroy_node()
-        return bool(result.successful), str(result.reason)
+        return answer
     finally:
         rclpy.try_shutdown(context=ctx)
 
