@@ -17,6 +17,7 @@ import argparse
 import numpy as np
 
 from plannetx_ros.core.config import OcpConfig
+from plannetx_ros.core.learning.evaluate import evaluate_arrays
 from plannetx_ros.core.planners import make_planner
 from plannetx_ros.core.scenarios.synthetic import GENERATED_KINDS, make_scenario
 from plannetx_ros.core.sim.closed_loop import ClosedLoopSim
@@ -55,7 +56,8 @@ def main() -> int:
                 r, p = ref.states[i], plan.states[i]
                 print(f"  {i:2d}  mpc s {r[0]:8.2f} v {r[1]:6.2f} a {r[2]:6.2f} j {r[3]:6.2f}"
                       f"  | {name} s {p[0]:8.2f} v {p[1]:6.2f} a {p[2]:6.2f} j {p[3]:6.2f}")
-            mse = float(np.mean((ref.states - plan.states) ** 2))
+            mse = evaluate_arrays(plan.states[None], plan.controls[None],
+                                  ref.states[None], ref.controls[None])["traj_mse"]
             print(f"  trajectory MSE {mse:.4g}; success mpc {ref.status.success}, {name} {plan.status.success}")
         sim.step(float(ref.controls[0]))
         k += 1
